@@ -1,0 +1,888 @@
+"""Guided-ellipsoid set-membership estimation of a chain's shape and pose (thesis ch. 5).
+
+The feasible set of parameters is tracked as one or several :class:`Region`:
+an ellipsoid ``E(center, shape)`` (eq. 5.1) plus *guides*, a box of lower and
+upper bounds (eq. 5.17-5.18). The region contains every parameter vector that
+is consistent with the bounded dynamics, every observation and every
+constraint (eq. 3.12): ``Ω_t = Ω̃_t ∩ H̄_t ∩ F̄_t``.
+
+State ``x = (t, ω, θ_1..θ_n, r_1..r_n)`` (see :mod:`artipose.chain`; no
+velocities: the prediction is ``x_{t+1} = x_t + u_t`` with ``|Δθ_i| <= δ``).
+The guides are kept over ``z = (x, θ*_2..θ*_n)``: the variables and the
+cumulative angles of the mode decomposition (eq. 5.38), on which the
+observations act directly.
+
+One frame (:func:`step`):
+
+1. prediction (sec. 5.3 with the guaranteed bound of SPEC §7.2): Minkowski sum
+   of the region and the noise box; angle guides widen, length guides stay
+   and are fused back as slabs (eq. 5.32-5.34);
+2. observations, mode by mode (sec. 5.5): the differenced observation of link
+   ``i`` depends on ``(ω, θ*_i, r_i)`` only and is linear in ``r_i``
+   (eq. 5.46-5.47). It is linearised at the point of appendix D, and the slab is
+   widened by sampling the angles of the predicted region and solving for the
+   interval of ``r_i`` explicitly (eq. 5.22-5.25), refined hierarchically near
+   feasible samples. Feasible samples cut the guides of ``(θ*_i, r_i)`` to their
+   bounding box. When they fall into several connected components the region
+   splits (sec. 5.6);
+3. constraints ``φ^T x <= b`` as slabs, and interval propagation over the
+   guides to a fixed point; steps 2-3 run ``passes`` times;
+4. the merge rules of sec. 5.6.
+
+Soundness rests on: every ``λ >= 0`` in the slab fusion gives an outer
+ellipsoid (theorem 1), the guaranteed prediction, and the sampling margins
+(a Lipschitz estimate from neighbouring samples). It is measured, not assumed:
+``artipose experiment`` reports containment of the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+
+from .chain import ChainModel, StateLayout, _right_jacobian
+from .ellipsoid import fuse_slab, predict_outer
+from .geometry import (
+    matrix_from_quaternion,
+    matrix_from_rotation_vector,
+    quaternion_from_rotation_vector,
+    quaternion_multiply,
+    skew,
+)
+from .intervals import propagate
+
+__all__ = [
+    "SetMemberConfig",
+    "Region",
+    "ChainProblem",
+    "initial_region",
+    "predict_region",
+    "update_regions",
+    "step",
+    "region_contains_point",
+]
+
+
+@dataclass(frozen=True)
+class SetMemberConfig:
+    """Settings of the guided-ellipsoid estimator.
+
+    Attributes
+    ----------
+    criterion : {"trace", "det"}
+        Slab fusion by minimum trace (default) or minimum determinant (appendix C).
+    clip : bool
+        Clip slabs to the ellipsoid's support first (SPEC §7.1).
+    compensate : bool
+        Widen observation slabs by sampling (sec. 5.2). Off: the plain
+        linearised slab, which is *not* guaranteed to contain the truth.
+    samples : int
+        Samples per angle axis for a 1-D angle mode (2d chains).
+    samples_3d : int
+        Samples per angle axis for the 4-D ``(ω, θ*)`` mode (3d chains).
+    refine_levels : int
+        Hierarchical refinements of the sampling near feasible samples.
+    linearise_iterations : int
+        Iterations of appendix D for the linearisation point.
+    passes : int
+        Times observations and constraints are applied per frame.
+    split : bool
+        Split into several ellipsoids when the feasible samples separate.
+    scaled : bool
+        Measure the trace (fusion and prediction) in units of the current guide
+        widths, so that px and rad weigh alike; False: raw units.
+    max_regions : int
+        Upper bound on the number of regions; beyond it the two most
+        overlapping regions are merged into one that contains both.
+    """
+
+    criterion: str = "trace"
+    clip: bool = True
+    compensate: bool = True
+    samples: int = 40
+    samples_3d: int = 7
+    refine_levels: int = 2
+    linearise_iterations: int = 4
+    passes: int = 2
+    split: bool = True
+    max_regions: int = 8
+    scaled: bool = True
+
+
+@dataclass(frozen=True)
+class Region:
+    """A guided ellipsoid.
+
+    Attributes
+    ----------
+    center : (n,) array
+    shape : (n, n) array, SPD
+    lower, upper : (k,) arrays
+        Guides over ``z = guide_matrix @ x`` (the state, then ``θ*_2..θ*_n``).
+    orientation : (4,) array
+        Quaternion ``q`` of the chain plane (3d; identity in 2d), outside the state.
+    """
+
+    center: NDArray[np.float64]
+    shape: NDArray[np.float64]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    orientation: NDArray[np.float64] = field(
+        default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0])
+    )
+
+    def guide_width(self) -> NDArray[np.float64]:
+        return self.upper - self.lower
+
+
+@dataclass(frozen=True)
+class ChainProblem:
+    """What stays fixed over a sequence: the chain, its constraints and its noise bounds.
+
+    Parameters
+    ----------
+    model : ChainModel
+    phi, b : (K, n), (K,) arrays
+        Linear constraints ``phi @ x <= b`` over the state (no velocities).
+    observation_bound : float
+        Max ``|error|`` of each observed image coordinate, px.
+    angle_change : float
+        Max ``|θ_i(t+1) - θ_i(t)|``, rad per frame.
+    root_change : float
+        Max change of each root coordinate per frame, px (free root).
+    rotation_change : float
+        Max change of each component of ``ω`` per frame, rad (3d).
+    """
+
+    model: ChainModel
+    phi: NDArray[np.float64]
+    b: NDArray[np.float64]
+    observation_bound: float
+    angle_change: float
+    root_change: float = 0.0
+    rotation_change: float = 0.0
+
+    @property
+    def layout(self) -> StateLayout:
+        return self.model.layout(velocities=False)
+
+    @property
+    def guide_matrix(self) -> NDArray[np.float64]:
+        """``(k, n)``: rows of the identity, then the cumulative sums ``θ*_2..θ*_n``."""
+        return _guide_matrix(self.model)
+
+    @property
+    def guide_names(self) -> tuple[str, ...]:
+        n = self.model.links
+        return self.layout.names + tuple(f"theta_star{i}" for i in range(2, n + 1))
+
+
+def _guide_matrix(model: ChainModel) -> NDArray[np.float64]:
+    lay = model.layout(velocities=False)
+    n = model.links
+    rows = [np.eye(lay.size)]
+    for i in range(2, n + 1):
+        row = np.zeros(lay.size)
+        row[lay.theta.start : lay.theta.start + i] = 1.0
+        rows.append(row[None, :])
+    return np.vstack(rows)
+
+
+@dataclass(frozen=True)
+class _Static:
+    """Matrices derived once per problem (kept out of the hot path)."""
+
+    n: int
+    G: NDArray[np.float64]  # (k, n) guide forms
+    z_rows: NDArray[np.float64]  # (K', k) constraint rows over z, incl. θ* definitions
+    z_b: NDArray[np.float64]
+    W: NDArray[np.float64]  # (n, n) process-noise shape
+    widen: NDArray[np.float64]  # (k,) guide widening per frame
+    modes: tuple[NDArray[np.float64], ...]  # per link: (a+1, n) mode map (ω, θ*_i, r_i)
+    mode_z: tuple[NDArray[np.intp], ...]  # per link: indices of the mode in z
+    angle_dim: int
+
+
+def _static(problem: ChainProblem) -> _Static:
+    cached = _STATIC_CACHE.get(id(problem))
+    if cached is not None and cached[0] is problem:
+        return cached[1]
+    model, lay = problem.model, problem.layout
+    n, links = lay.size, model.links
+    G = _guide_matrix(model)
+    k = G.shape[0]
+    # constraints over z: φ^T x <= b, and θ*_i - Σ_{j<=i} θ_j = 0 as two rows
+    rows = [np.hstack([problem.phi, np.zeros((problem.phi.shape[0], k - n))])]
+    bs = [problem.b]
+    for s in range(n, k):
+        row = -G[s].copy()
+        row = np.concatenate([row, np.zeros(k - n)])
+        row[s] = 1.0
+        rows.append(np.vstack([row, -row]))
+        bs.append(np.zeros(2))
+    z_rows = np.vstack(rows)
+    z_b = np.concatenate(bs)
+    # process noise: the box |Δ| <= h on the changing variables lies in the ellipsoid diag(p h²)
+    h = np.zeros(n)
+    h[lay.theta] = problem.angle_change
+    h[lay.t] = problem.root_change
+    h[lay.omega] = problem.rotation_change
+    p = int(np.count_nonzero(h))
+    W = np.diag(p * h * h)
+    widen = np.abs(G) @ h  # θ*_i moves by at most i δ
+    modes, mode_z = [], []
+    a = 1 if model.space == "2d" else 4
+    for i in range(1, links + 1):
+        T = np.zeros((a + 1, n))
+        zi: list[int] = []
+        if model.space == "3d":
+            T[:3] = np.eye(n)[lay.omega]
+            zi += list(range(lay.omega.start, lay.omega.stop))
+        T[a - 1, lay.theta.start : lay.theta.start + i] = 1.0
+        zi.append(lay.theta.start if i == 1 else n + i - 2)
+        T[a, lay.r.start + i - 1] = 1.0
+        zi.append(lay.r.start + i - 1)
+        modes.append(T)
+        mode_z.append(np.asarray(zi))
+    st = _Static(n, G, z_rows, z_b, W, widen, tuple(modes), tuple(mode_z), a)
+    _STATIC_CACHE.clear()
+    _STATIC_CACHE[id(problem)] = (problem, st)
+    return st
+
+
+_STATIC_CACHE: dict[int, tuple[ChainProblem, _Static]] = {}
+
+
+# --------------------------------------------------------------------------- region basics
+def region_contains_point(
+    problem: ChainProblem, region: Region, x: ArrayLike, tol: float = 1e-7
+) -> bool:
+    """Whether the state ``x`` (n,) lies in the region (ellipsoid and guides both)."""
+    x = np.asarray(x, dtype=float)
+    st = _static(problem)
+    z = st.G @ x
+    scale = np.maximum(1.0, np.abs(z))
+    if np.any(z < region.lower - tol * scale) or np.any(z > region.upper + tol * scale):
+        return False
+    d = x - region.center
+    try:
+        q = float(d @ np.linalg.solve(region.shape, d))
+    except np.linalg.LinAlgError:
+        return False
+    return q <= 1.0 + 1e-6
+
+
+def _tighten_guides(st: _Static, region: Region) -> Region | None:
+    """Guides ∩ the ellipsoid's extent along each guide form, then propagate constraints."""
+    c = st.G @ region.center
+    half = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", st.G, region.shape, st.G), 0.0))
+    lo = np.maximum(region.lower, c - half)
+    hi = np.minimum(region.upper, c + half)
+    if np.any(lo > hi):
+        return None
+    box = propagate(lo, hi, st.z_rows, st.z_b)
+    if box.empty:
+        return None
+    return replace(region, lower=box.lower, upper=box.upper)
+
+
+def _fuse(
+    region: Region, m: NDArray[np.float64], rho: float, c: float, config: SetMemberConfig
+) -> Region | None:
+    if config.scaled:
+        # minimise the trace in units of the guide widths (px and rad are not commensurable)
+        n = region.center.shape[0]
+        sc = np.maximum(region.upper[:n] - region.lower[:n], 1e-9)
+        res = fuse_slab(region.center / sc, region.shape / np.outer(sc, sc), m * sc, rho, c,
+                        criterion=config.criterion, clip=config.clip)
+        if res.empty:
+            return None
+        return replace(region, center=res.center * sc, shape=res.shape * np.outer(sc, sc))
+    res = fuse_slab(region.center, region.shape, m, rho, c, criterion=config.criterion,
+                    clip=config.clip)
+    if res.empty:
+        return None
+    return replace(region, center=res.center, shape=res.shape)
+
+
+def _fuse_interval(
+    region: Region, m: NDArray[np.float64], lo: float, hi: float, config: SetMemberConfig
+) -> Region | None:
+    """Fuse ``lo <= m^T x <= hi`` (either side may be infinite: clipped to the ellipsoid)."""
+    Pm = region.shape @ m
+    s = math.sqrt(float(m @ Pm))
+    mc = float(m @ region.center)
+    lo = max(lo, mc - s)
+    hi = min(hi, mc + s)
+    if lo > hi:
+        return None
+    if lo <= mc - s + 1e-12 * s and hi >= mc + s - 1e-12 * s:
+        return region
+    return _fuse(region, m, 0.5 * (lo + hi), 0.5 * (hi - lo), config)
+
+
+def _fuse_guides(st: _Static, region: Region, config: SetMemberConfig) -> Region | None:
+    """Fuse the guide intervals that cut the ellipsoid back into it as slabs (eq. 5.34)."""
+    c = st.G @ region.center
+    half = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", st.G, region.shape, st.G), 0.0))
+    cut = (region.lower > c - half + 1e-9 * half) | (region.upper < c + half - 1e-9 * half)
+    for s in np.flatnonzero(cut):
+        r = _fuse_interval(region, st.G[s], region.lower[s], region.upper[s], config)
+        if r is None:
+            return None
+        region = r
+    return region
+
+
+def _fuse_constraints(
+    problem: ChainProblem, st: _Static, region: Region, config: SetMemberConfig
+) -> Region | None:
+    for k in range(problem.phi.shape[0]):
+        r = _fuse_interval(region, problem.phi[k], -math.inf, float(problem.b[k]), config)
+        if r is None:
+            return None
+        region = r
+    return region
+
+
+def initial_region(
+    problem: ChainProblem,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    orientation: ArrayLike | None = None,
+    config: SetMemberConfig | None = None,
+) -> Region:
+    """The region of the initial box ``lower <= x <= upper`` (n,) and the constraints.
+
+    The ellipsoid is the minimum-trace one around the box, ``diag(n h²)``; the
+    guides are the box itself. Raises ValueError if box and constraints are
+    inconsistent.
+    """
+    config = config or SetMemberConfig()
+    st = _static(problem)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    if lower.shape != (st.n,) or upper.shape != (st.n,):
+        raise ValueError(f"expected initial bounds of shape ({st.n},), got {lower.shape}")
+    if np.any(lower > upper):
+        raise ValueError("initial lower bound above upper bound")
+    half = 0.5 * (upper - lower)
+    half = np.maximum(half, 1e-9 * np.maximum(1.0, np.abs(upper)))
+    center = 0.5 * (upper + lower)
+    shape = np.diag(st.n * half * half)
+    zlo, zhi = _box_forms(st.G, lower, upper)
+    q = np.array([1.0, 0, 0, 0]) if orientation is None else np.asarray(orientation, float)
+    region = Region(center, shape, zlo, zhi, q / np.linalg.norm(q))
+    region = _tighten_guides(st, region)
+    if region is None:
+        raise ValueError("the initial box and the constraints have no common point")
+    for _ in range(config.passes):
+        region = _fuse_constraints(problem, st, region, config)
+        if region is None:
+            raise ValueError("the initial box and the constraints have no common point")
+        region = _fuse_guides(st, region, config)
+        region = None if region is None else _tighten_guides(st, region)
+        if region is None:
+            raise ValueError("the initial box and the constraints have no common point")
+    return region
+
+
+def _box_forms(G, lower, upper):
+    """Interval of each row of ``G @ x`` over the box."""
+    c = G @ (0.5 * (lower + upper))
+    r = np.abs(G) @ (0.5 * (upper - lower))
+    return c - r, c + r
+
+
+# --------------------------------------------------------------------------- prediction
+def predict_region(
+    problem: ChainProblem, region: Region, config: SetMemberConfig | None = None
+) -> Region | None:
+    """Region of the next frame (sec. 5.3): guaranteed Minkowski-sum bound, widened guides."""
+    config = config or SetMemberConfig()
+    st = _static(problem)
+    if config.scaled:
+        sc = np.maximum(region.upper[: st.n] - region.lower[: st.n] + 2 * st.widen[: st.n], 1e-9)
+        S2 = np.outer(sc, sc)
+        center, shape = predict_outer(region.center / sc, region.shape / S2, None, st.W / S2)
+        center, shape = center * sc, shape * S2
+    else:
+        center, shape = predict_outer(region.center, region.shape, None, st.W)
+    pred = replace(
+        region,
+        center=center,
+        shape=shape,
+        lower=region.lower - st.widen,
+        upper=region.upper + st.widen,
+    )
+    pred = _fuse_guides(st, pred, config)  # eq. 5.34: the length guides cut the ellipsoid
+    return None if pred is None else _tighten_guides(st, pred)
+
+
+# --------------------------------------------------------------------------- observations
+@dataclass(frozen=True)
+class _ModeSamples:
+    """Feasible samples of one scalar mode observation."""
+
+    alpha: NDArray[np.float64]  # (N, a) angle samples (feasible only)
+    r_lo: NDArray[np.float64]  # (N,)
+    r_hi: NDArray[np.float64]
+    labels: NDArray[np.intp]  # (N,) connected component, 1..C
+    n_components: int
+    spacing: NDArray[np.float64]  # (a,)
+    grid_index: NDArray[np.intp]  # (N, a) index in the grid (for neighbour margins)
+
+
+def _mode_value(
+    model: ChainModel, region: Region, k: int, alpha: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``g_k(α)`` with ``h*_ik = r_i g_k(α)`` (eq. 5.46); alpha (N, a) -> (N,)."""
+    if model.space == "2d":
+        return np.cos(alpha[:, 0])
+    rot = matrix_from_quaternion(region.orientation) @ matrix_from_rotation_vector(alpha[:, :3])
+    ts = alpha[:, 3]
+    return rot[:, k, 0] * np.cos(ts) + rot[:, k, 1] * np.sin(ts)
+
+
+def _mode_gradient(
+    model: ChainModel, region: Region, k: int, alpha: NDArray[np.float64]
+) -> tuple[float, NDArray[np.float64]]:
+    """``g_k`` and ``∂g_k/∂α`` (a,) at one angle point ``alpha`` (a,)."""
+    if model.space == "2d":
+        return math.cos(alpha[0]), np.array([-math.sin(alpha[0])])
+    rq = matrix_from_quaternion(region.orientation)
+    re = matrix_from_rotation_vector(alpha[:3])
+    ts = alpha[3]
+    p = np.array([math.cos(ts), math.sin(ts), 0.0])
+    dp = np.array([-math.sin(ts), math.cos(ts), 0.0])
+    full = rq @ re
+    g = float(full[k] @ p)
+    d_omega = -(full @ skew(p) @ _right_jacobian(alpha[:3]))[k]
+    return g, np.concatenate([d_omega, [float(full[k] @ dp)]])
+
+
+def _sample_mode(
+    model: ChainModel,
+    region: Region,
+    k: int,
+    cT: NDArray[np.float64],
+    S: NDArray[np.float64],
+    glo: NDArray[np.float64],
+    ghi: NDArray[np.float64],
+    y: float,
+    dy: float,
+    config: SetMemberConfig,
+) -> _ModeSamples | None:
+    """Sample the angles of the mode ellipsoid ∩ guides; solve the r-interval (eq. 5.47)."""
+    a = cT.shape[0] - 1
+    Saa = S[:a, :a]
+    Sar = S[:a, a]
+    Srr = S[a, a]
+    Saa_inv = np.linalg.inv(Saa)
+    w = Saa_inv @ Sar
+    r_cond_var = max(Srr - float(Sar @ w), 0.0)
+    half = np.sqrt(np.diag(Saa))
+    lo = np.maximum(glo[:a], cT[:a] - half)
+    hi = np.minimum(ghi[:a], cT[:a] + half)
+    if np.any(lo > hi):
+        return None
+    result = None
+    for _level in range(config.refine_levels + 1):
+        if a == 1:
+            # the band r cos α ∈ y ± dy is at least dy / r_max wide in α: sample it twice over
+            step_min = max(0.5 * dy / max(abs(ghi[a]), abs(glo[a]), 1e-9), 1e-6)
+            npts = int(min(max(config.samples, np.ceil((hi[0] - lo[0]) / step_min) + 1), 4000))
+        else:
+            npts = config.samples_3d
+        axes = [np.linspace(lo[j], hi[j], npts) for j in range(a)]
+        spacing = (hi - lo) / (npts - 1)
+        mesh = np.meshgrid(*axes, indexing="ij")
+        alpha = np.stack([m.ravel() for m in mesh], axis=-1)  # (N, a)
+        d = alpha - cT[:a]
+        q = np.einsum("ni,ij,nj->n", d, Saa_inv, d)
+        inside = q <= 1.0
+        rc = cT[a] + d @ w
+        rh = np.sqrt(np.maximum(r_cond_var * (1.0 - q), 0.0))
+        r_lo = np.maximum(rc - rh, glo[a])
+        r_hi = np.minimum(rc + rh, ghi[a])
+        g = _mode_value(model, region, k, alpha)
+        tiny = np.abs(g) < 1e-12
+        safe_g = np.where(tiny, 1.0, g)
+        b1 = (y - dy) / safe_g
+        b2 = (y + dy) / safe_g
+        band_lo = np.where(tiny, -np.inf, np.minimum(b1, b2))
+        band_hi = np.where(tiny, np.inf, np.maximum(b1, b2))
+        band_ok = np.where(tiny, abs(y) <= dy, True)
+        r_lo = np.maximum(r_lo, band_lo)
+        r_hi = np.minimum(r_hi, band_hi)
+        feasible = inside & band_ok & (r_lo <= r_hi)
+        if not feasible.any():
+            break
+        shape_grid = (npts,) * a
+        mask = feasible.reshape(shape_grid)
+        labels, count = ndimage.label(mask, structure=np.ones((3,) * a))
+        idx = np.flatnonzero(feasible)
+        result = _ModeSamples(
+            alpha=alpha[idx],
+            r_lo=r_lo[idx],
+            r_hi=r_hi[idx],
+            labels=labels.ravel()[idx],
+            n_components=int(count),
+            spacing=spacing,
+            grid_index=np.stack(np.unravel_index(idx, shape_grid), axis=-1),
+        )
+        # refine: the hull of the feasible samples, one spacing wider
+        flo = alpha[idx].min(axis=0) - spacing
+        fhi = alpha[idx].max(axis=0) + spacing
+        nlo, nhi = np.maximum(lo, flo), np.minimum(hi, fhi)
+        if np.all(nhi - nlo >= 0.999 * (hi - lo)):
+            break  # no narrowing possible
+        lo, hi = nlo, nhi
+    return result
+
+
+def _neighbour_margin(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]):
+    """Largest change of ``values`` between feasible grid neighbours (a Lipschitz margin)."""
+    gi = s.grid_index[sel]
+    v = values
+    if len(v) < 2:
+        return 0.0
+    a = gi.shape[1]
+    best = 0.0
+    # neighbours along each axis: sort by the other coordinates, then along the axis
+    for ax in range(a):
+        order = np.lexsort([gi[:, ax]] + [gi[:, j] for j in range(a) if j != ax])
+        g_sorted = gi[order]
+        v_sorted = v[order]
+        same = np.all(np.delete(g_sorted[1:] == g_sorted[:-1], ax, axis=1), axis=1) & (
+            g_sorted[1:, ax] - g_sorted[:-1, ax] == 1
+        )
+        if same.any():
+            best = max(best, float(np.max(np.abs(np.diff(v_sorted)[same]))))
+    return best
+
+
+def _linearisation_point(
+    model: ChainModel,
+    region: Region,
+    k: int,
+    cT: NDArray[np.float64],
+    S: NDArray[np.float64],
+    y: float,
+    iterations: int,
+) -> NDArray[np.float64]:
+    """Point of ``h*(w) = y`` closest to ``cT`` in the mode ellipsoid's metric (appendix D)."""
+    a = cT.shape[0] - 1
+    eta = cT.copy()
+    for _ in range(iterations):
+        g, dg = _mode_gradient(model, region, k, eta[:a])
+        m = np.concatenate([eta[a] * dg, [g]])
+        Sm = S @ m
+        den = float(m @ Sm)
+        if den <= 1e-300:
+            break
+        # η ← c + S m (y - h(η) - m^T (c - η)) / (m^T S m)   (IEKF with zero noise, eq. D.6)
+        innov = y - eta[a] * g - float(m @ (cT - eta))
+        new = cT + Sm * (innov / den)
+        if not np.all(np.isfinite(new)):
+            break
+        done = np.max(np.abs(new - eta)) < 1e-10
+        eta = new
+        if done:
+            break
+    return eta
+
+
+def _mode_slab(
+    model: ChainModel,
+    region: Region,
+    k: int,
+    eta: NDArray[np.float64],
+    samples: _ModeSamples,
+    sel: NDArray[np.bool_],
+    y: float,
+) -> tuple[NDArray[np.float64], float, float]:
+    """Slab ``|m^T w - ρ| <= c`` over the mode vector w from the feasible samples (eq. 5.22-5.25)."""
+    a = eta.shape[0] - 1
+    g0, dg0 = _mode_gradient(model, region, k, eta[:a])
+    m = np.concatenate([eta[a] * dg0, [g0]])
+    h0 = eta[a] * g0
+    al = samples.alpha[sel]
+    base = y - h0 - (al - eta[:a]) @ m[:a]  # e = base - m_r (r - r0)
+    e_lo_r = base - m[a] * (samples.r_lo[sel] - eta[a])
+    e_hi_r = base - m[a] * (samples.r_hi[sel] - eta[a])
+    e1 = np.maximum(e_lo_r, e_hi_r)
+    e2 = np.minimum(e_lo_r, e_hi_r)
+    margin = max(_neighbour_margin(e1, samples, sel), _neighbour_margin(e2, samples, sel))
+    e_max = float(e1.max()) + margin
+    e_min = float(e2.min()) - margin
+    # e = y - h0 - m^T (w - η) ∈ [e_min, e_max]  <=>  m^T w ∈ [y - h0 + m^T η - e_max, ... - e_min]
+    base_rho = y - h0 + float(m @ eta)
+    rho = base_rho - 0.5 * (e_max + e_min)
+    return m, rho, 0.5 * (e_max - e_min)
+
+
+def _apply_mode_observation(
+    problem: ChainProblem,
+    st: _Static,
+    region: Region,
+    link: int,
+    k: int,
+    y: float,
+    dy: float,
+    config: SetMemberConfig,
+) -> list[Region]:
+    """Fuse the ``k``-th component of the differenced observation of ``link`` (1-based)."""
+    model = problem.model
+    T = st.modes[link - 1]
+    zi = st.mode_z[link - 1]
+    cT = T @ region.center
+    S = T @ region.shape @ T.T
+    glo, ghi = region.lower[zi], region.upper[zi]
+    a = st.angle_dim
+    if not config.compensate:
+        eta = cT.copy()
+        g0, dg0 = _mode_gradient(model, region, k, eta[:a])
+        m = np.concatenate([eta[a] * dg0, [g0]])
+        rho = y - eta[a] * g0 + float(m @ eta)
+        r = _fuse(region, T.T @ m, rho, dy, config)
+        return [] if r is None else [r]
+    samples = _sample_mode(model, region, k, cT, S, glo, ghi, y, dy, config)
+    if samples is None:
+        return []
+    if samples.n_components > 1 and config.split:
+        groups = [samples.labels == c for c in range(1, samples.n_components + 1)]
+    else:
+        groups = [np.ones(len(samples.r_lo), dtype=bool)]
+    out = []
+    for sel in groups:
+        if len(groups) > 1:
+            eta = np.concatenate(
+                [samples.alpha[sel].mean(axis=0),
+                 [0.5 * float(np.mean(samples.r_lo[sel] + samples.r_hi[sel]))]]
+            )
+        else:
+            eta = _linearisation_point(model, region, k, cT, S, y, config.linearise_iterations)
+            if not np.all(np.isfinite(eta)):
+                eta = cT
+        m, rho, c = _mode_slab(model, region, k, eta, samples, sel, y)
+        r = _fuse(region, T.T @ m, rho, c, config)
+        if r is None:
+            continue
+        # cut the guides of (ω, θ*_i, r_i) to the samples' bounding box, with margins
+        al = samples.alpha[sel]
+        a_lo = al.min(axis=0) - samples.spacing
+        a_hi = al.max(axis=0) + samples.spacing
+        mr_lo = _neighbour_margin(samples.r_lo[sel], samples, sel)
+        mr_hi = _neighbour_margin(samples.r_hi[sel], samples, sel)
+        r_lo = float(samples.r_lo[sel].min()) - mr_lo
+        r_hi = float(samples.r_hi[sel].max()) + mr_hi
+        lower = r.lower.copy()
+        upper = r.upper.copy()
+        lower[zi] = np.maximum(lower[zi], np.concatenate([a_lo, [r_lo]]))
+        upper[zi] = np.minimum(upper[zi], np.concatenate([a_hi, [r_hi]]))
+        if np.any(lower > upper):
+            continue
+        r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
+        if r is not None:
+            out.append(r)
+    return out
+
+
+def _observation_items(
+    problem: ChainProblem, points: NDArray[np.float64]
+) -> list[tuple[int, int, float, float]]:
+    """Scalar mode observations ``(link, component, y*, Δy*)``; link 0 is the root ``t``."""
+    model = problem.model
+    d = model.image_dim
+    pts = np.asarray(points, dtype=float).reshape(model.links + 1, d)
+    bound = problem.observation_bound
+    items: list[tuple[int, int, float, float]] = []
+    fixed = model.root == "fixed"
+    root = np.asarray(model.root_position) if fixed else pts[0]
+    root_bound = 0.0 if fixed else bound
+    if not fixed:
+        for k in range(d):
+            if np.isfinite(pts[0, k]):
+                items.append((0, k, float(pts[0, k]), bound))
+    prev, prev_bound = root, root_bound
+    for i in range(1, model.links + 1):
+        cur = pts[i]
+        for k in range(d):
+            if np.isfinite(cur[k]) and np.isfinite(prev[k]):
+                items.append((i, k, float(cur[k] - prev[k]), bound + prev_bound))
+        prev, prev_bound = cur, bound
+    return items
+
+
+def _apply_item(problem, st, region, item, config) -> list[Region]:
+    link, k, y, dy = item
+    if link == 0:
+        lay = problem.layout
+        m = np.zeros(st.n)
+        m[lay.t.start + k] = 1.0
+        r = _fuse_interval(region, m, y - dy, y + dy, config)
+        if r is None:
+            return []
+        lower, upper = r.lower.copy(), r.upper.copy()
+        j = lay.t.start + k
+        lower[j] = max(lower[j], y - dy)
+        upper[j] = min(upper[j], y + dy)
+        if lower[j] > upper[j]:
+            return []
+        r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
+        return [] if r is None else [r]
+    return _apply_mode_observation(problem, st, region, link, k, y, dy, config)
+
+
+def update_regions(
+    problem: ChainProblem,
+    region: Region,
+    points: ArrayLike,
+    config: SetMemberConfig | None = None,
+) -> list[Region]:
+    """``Ω̃ ∩ H̄ ∩ F̄`` for one predicted region: zero, one or several regions.
+
+    ``points`` (n+1, d): the observed image points, NaN where unobserved.
+    An empty list means the observation is inconsistent with the region.
+    """
+    config = config or SetMemberConfig()
+    st = _static(problem)
+    items = _observation_items(problem, np.asarray(points, dtype=float))
+    regions = [region]
+    for _ in range(config.passes):
+        for item in items:
+            nxt: list[Region] = []
+            for reg in regions:
+                nxt.extend(_apply_item(problem, st, reg, item, config))
+            regions = _cap(problem, st, nxt, config)
+            if not regions:
+                return []
+        nxt = []
+        for reg in regions:
+            r = _fuse_constraints(problem, st, reg, config)
+            r = None if r is None else _fuse_guides(st, r, config)
+            r = None if r is None else _tighten_guides(st, r)
+            if r is not None:
+                nxt.append(r)
+        regions = nxt
+        if not regions:
+            return []
+    return regions
+
+
+# --------------------------------------------------------------------------- several regions
+def _ellipsoid_inside(inner: Region, outer: Region) -> bool:
+    """Sufficient test of ``E_inner ⊂ E_outer``: ``‖d‖ + σ_max(A) <= 1`` in outer's whitened frame."""
+    try:
+        L2 = np.linalg.cholesky(outer.shape)
+        L1 = np.linalg.cholesky(inner.shape)
+    except np.linalg.LinAlgError:
+        return False
+    A = np.linalg.solve(L2, L1)
+    d = np.linalg.solve(L2, inner.center - outer.center)
+    return float(np.linalg.norm(d)) + float(np.linalg.norm(A, 2)) <= 1.0 + 1e-9
+
+
+def _region_inside(inner: Region, outer: Region) -> bool:
+    """Sufficient test of ``inner ⊂ outer`` (ellipsoid and guides both, sec. 5.6 rule 1)."""
+    if np.any(inner.lower < outer.lower - 1e-12) or np.any(inner.upper > outer.upper + 1e-12):
+        return False
+    return _ellipsoid_inside(inner, outer)
+
+
+def _hull(st: _Static, a: Region, b: Region) -> Region:
+    """A region that contains both ``a`` and ``b``: the guide hull and its circumscribed ellipsoid."""
+    lower = np.minimum(a.lower, b.lower)
+    upper = np.maximum(a.upper, b.upper)
+    xlo, xhi = lower[: st.n], upper[: st.n]
+    half = np.maximum(0.5 * (xhi - xlo), 1e-9)
+    return Region(0.5 * (xlo + xhi), np.diag(st.n * half * half), lower, upper, a.orientation)
+
+
+def _dedupe(regions: list[Region]) -> list[Region]:
+    """Drop a region contained in another (rule 1)."""
+    keep: list[Region] = []
+    for i, r in enumerate(regions):
+        inside = False
+        for j, o in enumerate(regions):
+            if i != j and _region_inside(r, o) and not (j > i and _region_inside(o, r)):
+                inside = True
+                break
+        if not inside:
+            keep.append(r)
+    return keep
+
+
+def _cap(problem, st, regions: list[Region], config: SetMemberConfig) -> list[Region]:
+    regions = _dedupe(regions) if len(regions) > 1 else regions
+    while len(regions) > config.max_regions:
+        # merge the pair whose guide boxes overlap most (relative volume of the hull)
+        best, pair = math.inf, (0, 1)
+        for i in range(len(regions)):
+            for j in range(i + 1, len(regions)):
+                hull_w = np.maximum(regions[i].upper, regions[j].upper) - np.minimum(
+                    regions[i].lower, regions[j].lower
+                )
+                own = np.maximum(regions[i].guide_width(), regions[j].guide_width())
+                cost = float(np.sum(np.log(np.maximum(hull_w, 1e-12) / np.maximum(own, 1e-12))))
+                if cost < best:
+                    best, pair = cost, (i, j)
+        i, j = pair
+        merged = _hull(st, regions[i], regions[j])
+        merged = _fuse_guides(st, merged, config) or merged
+        regions = [r for k, r in enumerate(regions) if k not in pair] + [merged]
+    return regions
+
+
+def _recentre_orientation(problem: ChainProblem, region: Region) -> Region:
+    """3d: move the estimated local rotation into ``q`` and reset ``ω`` to 0 (eq. A.8).
+
+    First-order: the ω-part of the region is translated by ``-ω̂``.
+    """
+    lay = problem.layout
+    w = region.center[lay.omega]
+    if not np.any(w):
+        return region
+    q = quaternion_multiply(region.orientation, quaternion_from_rotation_vector(w))
+    center = region.center.copy()
+    center[lay.omega] = 0.0
+    lower, upper = region.lower.copy(), region.upper.copy()
+    lower[lay.omega] -= w
+    upper[lay.omega] -= w
+    return replace(region, center=center, lower=lower, upper=upper, orientation=q / np.linalg.norm(q))
+
+
+def step(
+    problem: ChainProblem,
+    regions: Sequence[Region],
+    points: ArrayLike | None,
+    config: SetMemberConfig | None = None,
+) -> list[Region]:
+    """One frame for every region: predict, update, and the split and merge rules (sec. 5.6).
+
+    ``points`` (n+1, d) with NaN for unobserved points, or None for a frame
+    with no observation at all (the prediction is kept).
+    """
+    config = config or SetMemberConfig()
+    st = _static(problem)
+    predicted = [p for p in (predict_region(problem, r, config) for r in regions) if p is not None]
+    if not predicted:
+        predicted = list(regions)
+    if points is None:
+        return predicted
+    out: list[Region] = []
+    for p in predicted:
+        out.extend(update_regions(problem, p, points, config))
+    if not out:
+        # rule 3: nothing consistent with the observation — treat it as an outlier
+        return predicted
+    out = _cap(problem, st, out, config)
+    if problem.model.space == "3d":
+        out = [_recentre_orientation(problem, r) for r in out]
+    return out
