@@ -62,7 +62,9 @@ class StateLayout:
         try:
             return self.names.index(name)
         except ValueError:
-            raise ValueError(f"unknown parameter {name!r}; known: {', '.join(self.names)}") from None
+            raise ValueError(
+                f"unknown parameter {name!r}; known: {', '.join(self.names)}"
+            ) from None
 
     def is_angle(self) -> NDArray[np.bool_]:
         """Mask (size,) of the entries measured in rad (ω, θ, θ̇)."""
@@ -253,8 +255,4 @@ def _right_jacobian(omega: NDArray[np.float64]) -> NDArray[np.float64]:
     K = skew(omega)
     if a < 1e-6:
         return np.eye(3) - 0.5 * K + K @ K / 6.0
-    return (
-        np.eye(3)
-        - (1.0 - math.cos(a)) / a**2 * K
-        + (a - math.sin(a)) / a**3 * (K @ K)
-    )
+    return np.eye(3) - (1.0 - math.cos(a)) / a**2 * K + (a - math.sin(a)) / a**3 * (K @ K)

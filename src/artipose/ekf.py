@@ -8,10 +8,12 @@ form); linear inequality constraints by truncating the Gaussian (sec. 4.4,
 :mod:`artipose.truncation`); and several hypotheses (sec. 4.6): when link
 ``i`` is nearly parallel to the image at the prediction (eq. 4.31,
 ``|sin θ*_i| <= parallel_threshold``) the observation is also linearised at the
-prediction with link ``i`` mirrored through the image plane, each
-linearisation updates the prediction, hypotheses that violate a constraint by
-more than ``reject_sigma`` standard deviations are dropped and the ``beam``
-most likely are kept.
+prediction with link ``i`` mirrored through the image plane: the mirrored
+prediction (mean and covariance mapped by the mirror) is updated with the
+observation linearised at its mean, as the prediction itself is; hypotheses
+that violate a constraint by more than ``reject_sigma`` standard deviations are
+dropped, and the ``beam`` best by the likelihood of their mean under the
+prediction and the observation are kept.
 
 The mirrored linearisation exists for 2d chains (the mirror of one link is
 ``θ*_i -> -θ*_i``); a 3d chain runs one hypothesis.
@@ -138,8 +140,10 @@ def predict(problem: EKFProblem, g: Gaussian) -> Gaussian:
     return Gaussian(A @ g.mean, A @ g.cov @ A.T + U)
 
 
-def _mirror_matrix(problem: EKFProblem, link: int) -> NDArray[np.float64]:
-    """Linear map of the state that mirrors link ``link`` (1-based): ``θ*_i -> -θ*_i``, same for θ̇*."""
+def _mirror(problem: EKFProblem, link: int, x: NDArray[np.float64]):
+    """Affine mirror of link ``link`` (1-based) through the image plane, about its nearest
+    parallel pose ``nπ``: ``θ*_i -> 2nπ - θ*_i`` and ``θ̇*_i -> -θ̇*_i``, the other links'
+    cumulative angles unchanged. Returns ``(M, c)`` with ``x' = M x + c``."""
     lay = problem.layout
     n = problem.model.links
     D = cumulative_matrix(n)
@@ -149,7 +153,12 @@ def _mirror_matrix(problem: EKFProblem, link: int) -> NDArray[np.float64]:
     M = np.eye(lay.size)
     M[lay.theta, lay.theta] = B
     M[lay.dtheta, lay.dtheta] = B
-    return M
+    theta_star = float(np.sum(x[lay.theta][:link]))
+    shift = np.zeros(n)
+    shift[link - 1] = 2.0 * math.pi * round(theta_star / math.pi)
+    c = np.zeros(lay.size)
+    c[lay.theta] = np.linalg.solve(D, shift)
+    return M, c
 
 
 def _observation(problem: EKFProblem, x, orientation, points):
@@ -165,12 +174,18 @@ def _observation(problem: EKFProblem, x, orientation, points):
 
 
 def _update(
-    problem: EKFProblem, pred: Gaussian, at: NDArray[np.float64], orientation, points
+    problem: EKFProblem,
+    pred: Gaussian,
+    at: NDArray[np.float64],
+    orientation,
+    points,
+    score_under: Gaussian | None = None,
 ) -> tuple[Gaussian, float] | None:
     """EKF update of ``pred`` with the observation linearised at ``at`` (eq. 4.12-4.18).
 
-    Returns the posterior and ``log p(y | x̂) + log N(x̂; x̃, M)`` (the score of
-    its mean), or None when nothing is observed.
+    Returns the posterior and its score ``log p(y | x̂) + log N(x̂; x̃, M)``: the
+    likelihood of its mean under the prediction ``score_under`` (default ``pred``),
+    or None when nothing is observed.
     """
     y, h, C = _observation(problem, at, orientation, points)
     if y.size == 0:
@@ -189,8 +204,9 @@ def _update(
     # score of the posterior mean: observation fit plus prior density under the prediction
     _, h_post, _ = _observation(problem, mean, orientation, points)
     r = y - h_post
-    d = mean - pred.mean
-    cf_m = cho_factor(M + 1e-12 * np.eye(M.shape[0]))
+    ref = pred if score_under is None else score_under
+    d = mean - ref.mean
+    cf_m = cho_factor(ref.cov + 1e-12 * np.eye(M.shape[0]))
     score = -0.5 * float(r @ r) / R - 0.5 * float(d @ cho_solve(cf_m, d))
     return Gaussian(mean, cov), score
 
@@ -232,18 +248,22 @@ def step(
     """
     config = config or EKFConfig()
     children: list[Hypothesis] = []
+    rejected: list[tuple[float, Hypothesis]] = []
     for hyp in hypotheses:
         pred = predict(problem, hyp.gaussian)
         if points is None:
             children.append(Hypothesis(pred, hyp.log_score, hyp.orientation, hyp.mirrored))
             continue
         points_of = np.asarray(points, dtype=float)
-        points_at = [(pred.mean, ())]
+        # the prediction, and for every link parallel to the image its mirror through the
+        # image plane (the other depth branch), each linearised at its own mean
+        branches = [(pred, ())]
         if config.mirror and problem.model.space == "2d":
             for link in _parallel_links(problem, pred.mean, config):
-                points_at.append((_mirror_matrix(problem, link) @ pred.mean, (link,)))
-        for at, mirrored in points_at:
-            res = _update(problem, pred, at, hyp.orientation, points_of)
+                Mx, cx = _mirror(problem, link, pred.mean)
+                branches.append((Gaussian(Mx @ pred.mean + cx, Mx @ pred.cov @ Mx.T), (link,)))
+        for prior, mirrored in branches:
+            res = _update(problem, prior, prior.mean, hyp.orientation, points_of, score_under=pred)
             if res is None:
                 children.append(Hypothesis(pred, hyp.log_score, hyp.orientation, hyp.mirrored))
                 break
@@ -251,16 +271,15 @@ def step(
             if config.truncate and problem.phi.shape[0]:
                 post, c = truncate_all(post, problem.phi, problem.b)
                 if np.any(c < -config.reject_sigma):
+                    rejected.append((float(np.min(c)), Hypothesis(
+                        post, hyp.log_score + score, hyp.orientation, hyp.mirrored + mirrored)))
                     continue
             children.append(
                 Hypothesis(post, hyp.log_score + score, hyp.orientation, hyp.mirrored + mirrored)
             )
     if not children:
-        # every hypothesis violates the constraints: keep the predictions
-        children = [
-            Hypothesis(predict(problem, h.gaussian), h.log_score, h.orientation, h.mirrored)
-            for h in hypotheses
-        ]
+        # every hypothesis violates the constraints: keep the truncated posteriors
+        children = [h for _, h in rejected]
     children.sort(key=lambda h: -h.log_score)
     kept = _distinct(children, config.beam)
     best = kept[0].log_score

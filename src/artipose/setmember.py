@@ -126,15 +126,20 @@ class Region:
         Guides over ``z = guide_matrix @ x`` (the state, then ``θ*_2..θ*_n``).
     orientation : (4,) array
         Quaternion ``q`` of the chain plane (3d; identity in 2d), outside the state.
+    joints : (n+1, d, 2) array or None
+        Within one frame: bounds of the image position of every joint implied by
+        the region and this frame's observations (appendix E: the errors of the
+        differenced observations are correlated through the shared joints, so
+        each link is observed relative to the *bounded* position of its root
+        joint rather than to its noisy observation). Reset by the prediction.
     """
 
     center: NDArray[np.float64]
     shape: NDArray[np.float64]
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
-    orientation: NDArray[np.float64] = field(
-        default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0])
-    )
+    orientation: NDArray[np.float64] = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    joints: NDArray[np.float64] | None = None
 
     def guide_width(self) -> NDArray[np.float64]:
         return self.upper - self.lower
@@ -298,13 +303,21 @@ def _fuse(
         # minimise the trace in units of the guide widths (px and rad are not commensurable)
         n = region.center.shape[0]
         sc = np.maximum(region.upper[:n] - region.lower[:n], 1e-9)
-        res = fuse_slab(region.center / sc, region.shape / np.outer(sc, sc), m * sc, rho, c,
-                        criterion=config.criterion, clip=config.clip)
+        res = fuse_slab(
+            region.center / sc,
+            region.shape / np.outer(sc, sc),
+            m * sc,
+            rho,
+            c,
+            criterion=config.criterion,
+            clip=config.clip,
+        )
         if res.empty:
             return None
         return replace(region, center=res.center * sc, shape=res.shape * np.outer(sc, sc))
-    res = fuse_slab(region.center, region.shape, m, rho, c, criterion=config.criterion,
-                    clip=config.clip)
+    res = fuse_slab(
+        region.center, region.shape, m, rho, c, criterion=config.criterion, clip=config.clip
+    )
     if res.empty:
         return None
     return replace(region, center=res.center, shape=res.shape)
@@ -419,6 +432,7 @@ def predict_region(
         shape=shape,
         lower=region.lower - st.widen,
         upper=region.upper + st.widen,
+        joints=None,
     )
     pred = _fuse_guides(st, pred, config)  # eq. 5.34: the length guides cut the ellipsoid
     return None if pred is None else _tighten_guides(st, pred)
@@ -546,25 +560,49 @@ def _sample_mode(
     return result
 
 
-def _neighbour_margin(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]):
-    """Largest change of ``values`` between feasible grid neighbours (a Lipschitz margin)."""
-    gi = s.grid_index[sel]
+def _envelope(
+    values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]
+) -> tuple[float, float]:
+    """Bounds of a function over the continuum of feasible angles, from its grid samples.
+
+    Every point of the feasible set lies within half a spacing of a feasible
+    sample (within a whole spacing at the set's border), so each sample's value
+    is widened by its local slope: half the largest change to a grid neighbour,
+    or the whole change where a neighbour is missing (the border). Returns
+    ``(lower, upper)`` over the selected samples ``sel``.
+    """
     v = values
-    if len(v) < 2:
-        return 0.0
-    a = gi.shape[1]
-    best = 0.0
-    # neighbours along each axis: sort by the other coordinates, then along the axis
-    for ax in range(a):
-        order = np.lexsort([gi[:, ax]] + [gi[:, j] for j in range(a) if j != ax])
-        g_sorted = gi[order]
-        v_sorted = v[order]
-        same = np.all(np.delete(g_sorted[1:] == g_sorted[:-1], ax, axis=1), axis=1) & (
-            g_sorted[1:, ax] - g_sorted[:-1, ax] == 1
-        )
-        if same.any():
-            best = max(best, float(np.max(np.abs(np.diff(v_sorted)[same]))))
-    return best
+    gi = s.grid_index[sel]
+    n, a = gi.shape
+    slack = np.zeros(n)
+    border = np.zeros(n, dtype=bool)
+    if n > 1:
+        for ax in range(a):
+            others = [gi[:, j] for j in range(a) if j != ax]
+            order = np.lexsort([gi[:, ax], *others])
+            g = gi[order]
+            same_line = np.ones(n - 1, dtype=bool)
+            for j in range(a):
+                if j != ax:
+                    same_line &= g[1:, j] == g[:-1, j]
+            adjacent = same_line & (g[1:, ax] - g[:-1, ax] == 1)
+            d = np.where(adjacent, np.abs(np.diff(v[order])), 0.0)
+            local = np.zeros(n)
+            local[:-1] = np.maximum(local[:-1], d)
+            local[1:] = np.maximum(local[1:], d)
+            has_next = np.zeros(n, dtype=bool)
+            has_prev = np.zeros(n, dtype=bool)
+            has_next[:-1] = adjacent
+            has_prev[1:] = adjacent
+            back = np.empty(n, dtype=np.intp)
+            back[order] = np.arange(n)
+            slack = np.maximum(slack, local[back])
+            border |= ~(has_next & has_prev)[back]
+    isolated = slack == 0.0
+    if np.any(isolated) and np.any(~isolated):
+        slack = np.where(isolated, np.max(slack), slack)  # no neighbour: the largest slope seen
+    slack = np.where(border, slack, 0.5 * slack)
+    return float(np.min(v - slack)), float(np.max(v + slack))
 
 
 def _linearisation_point(
@@ -616,15 +654,41 @@ def _mode_slab(
     base = y - h0 - (al - eta[:a]) @ m[:a]  # e = base - m_r (r - r0)
     e_lo_r = base - m[a] * (samples.r_lo[sel] - eta[a])
     e_hi_r = base - m[a] * (samples.r_hi[sel] - eta[a])
-    e1 = np.maximum(e_lo_r, e_hi_r)
-    e2 = np.minimum(e_lo_r, e_hi_r)
-    margin = max(_neighbour_margin(e1, samples, sel), _neighbour_margin(e2, samples, sel))
-    e_max = float(e1.max()) + margin
-    e_min = float(e2.min()) - margin
+    e_max = _envelope(np.maximum(e_lo_r, e_hi_r), samples, sel)[1]
+    e_min = _envelope(np.minimum(e_lo_r, e_hi_r), samples, sel)[0]
     # e = y - h0 - m^T (w - η) ∈ [e_min, e_max]  <=>  m^T w ∈ [y - h0 + m^T η - e_max, ... - e_min]
     base_rho = y - h0 + float(m @ eta)
     rho = base_rho - 0.5 * (e_max + e_min)
     return m, rho, 0.5 * (e_max - e_min)
+
+
+def _split_groups(samples: _ModeSamples) -> list[NDArray[np.bool_]]:
+    """Groups of feasible samples that get a region each (sec. 5.6).
+
+    Connected components of the feasible grid samples; components closer than
+    three grid spacings to each other (along every angle axis) are one group,
+    so that a gap of a single missed sample does not split the region.
+    """
+    if samples.n_components <= 1:
+        return [np.ones(len(samples.r_lo), dtype=bool)]
+    comps = [samples.labels == c for c in range(1, samples.n_components + 1)]
+    boxes = [(samples.grid_index[c].min(axis=0), samples.grid_index[c].max(axis=0)) for c in comps]
+    parent = list(range(len(comps)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for i in range(len(comps)):
+        for j in range(i + 1, len(comps)):
+            gap = np.maximum(boxes[j][0] - boxes[i][1], boxes[i][0] - boxes[j][1])
+            if np.all(gap <= 3):
+                parent[find(j)] = find(i)
+    roots = sorted({find(i) for i in range(len(comps))})
+    return [
+        np.logical_or.reduce([comps[i] for i in range(len(comps)) if find(i) == r]) for r in roots
+    ]
 
 
 def _apply_mode_observation(
@@ -636,8 +700,15 @@ def _apply_mode_observation(
     y: float,
     dy: float,
     config: SetMemberConfig,
+    joint_root: tuple[float, float] | None = None,
+    joint_obs: tuple[float, float] | None = None,
 ) -> list[Region]:
-    """Fuse the ``k``-th component of the differenced observation of ``link`` (1-based)."""
+    """Fuse ``|r_i g_k(α) - y| <= dy`` for ``link`` (1-based), component ``k`` (eq. 5.46).
+
+    ``joint_root`` and ``joint_obs`` are the bounds of the link's root joint and
+    of the observed end joint; the end joint's bounds in ``region.joints`` are
+    updated from the feasible samples.
+    """
     model = problem.model
     T = st.modes[link - 1]
     zi = st.mode_z[link - 1]
@@ -655,16 +726,15 @@ def _apply_mode_observation(
     samples = _sample_mode(model, region, k, cT, S, glo, ghi, y, dy, config)
     if samples is None:
         return []
-    if samples.n_components > 1 and config.split:
-        groups = [samples.labels == c for c in range(1, samples.n_components + 1)]
-    else:
-        groups = [np.ones(len(samples.r_lo), dtype=bool)]
+    groups = _split_groups(samples) if config.split else [np.ones(len(samples.r_lo), dtype=bool)]
     out = []
     for sel in groups:
         if len(groups) > 1:
             eta = np.concatenate(
-                [samples.alpha[sel].mean(axis=0),
-                 [0.5 * float(np.mean(samples.r_lo[sel] + samples.r_hi[sel]))]]
+                [
+                    samples.alpha[sel].mean(axis=0),
+                    [0.5 * float(np.mean(samples.r_lo[sel] + samples.r_hi[sel]))],
+                ]
             )
         else:
             eta = _linearisation_point(model, region, k, cT, S, y, config.linearise_iterations)
@@ -678,10 +748,8 @@ def _apply_mode_observation(
         al = samples.alpha[sel]
         a_lo = al.min(axis=0) - samples.spacing
         a_hi = al.max(axis=0) + samples.spacing
-        mr_lo = _neighbour_margin(samples.r_lo[sel], samples, sel)
-        mr_hi = _neighbour_margin(samples.r_hi[sel], samples, sel)
-        r_lo = float(samples.r_lo[sel].min()) - mr_lo
-        r_hi = float(samples.r_hi[sel].max()) + mr_hi
+        r_lo = _envelope(samples.r_lo[sel], samples, sel)[0]
+        r_hi = _envelope(samples.r_hi[sel], samples, sel)[1]
         lower = r.lower.copy()
         upper = r.upper.copy()
         lower[zi] = np.maximum(lower[zi], np.concatenate([a_lo, [r_lo]]))
@@ -689,35 +757,100 @@ def _apply_mode_observation(
         if np.any(lower > upper):
             continue
         r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
-        if r is not None:
-            out.append(r)
+        if r is None:
+            continue
+        if joint_root is not None and r.joints is not None:
+            # the end joint: root joint + the link's image component over the feasible samples
+            g = _mode_value(model, r, k, al)
+            p1, p2 = g * samples.r_lo[sel], g * samples.r_hi[sel]
+            p_lo = _envelope(np.minimum(p1, p2), samples, sel)[0]
+            p_hi = _envelope(np.maximum(p1, p2), samples, sel)[1]
+            J = r.joints.copy()
+            lo = max(joint_root[0] + p_lo, joint_obs[0], J[link, k, 0])
+            hi = min(joint_root[1] + p_hi, joint_obs[1], J[link, k, 1])
+            if lo > hi:
+                continue
+            J[link, k] = [lo, hi]
+            r = replace(r, joints=J)
+        out.append(r)
     return out
 
 
 def _observation_items(
     problem: ChainProblem, points: NDArray[np.float64]
 ) -> list[tuple[int, int, float, float]]:
-    """Scalar mode observations ``(link, component, y*, Δy*)``; link 0 is the root ``t``."""
+    """Scalar observations ``(joint, component, y, Δy)`` of the observed image coordinates.
+
+    Joint 0 (the root ``t``) only for a free root: a fixed root is known exactly.
+    """
     model = problem.model
     d = model.image_dim
     pts = np.asarray(points, dtype=float).reshape(model.links + 1, d)
     bound = problem.observation_bound
-    items: list[tuple[int, int, float, float]] = []
-    fixed = model.root == "fixed"
-    root = np.asarray(model.root_position) if fixed else pts[0]
-    root_bound = 0.0 if fixed else bound
-    if not fixed:
-        for k in range(d):
-            if np.isfinite(pts[0, k]):
-                items.append((0, k, float(pts[0, k]), bound))
-    prev, prev_bound = root, root_bound
-    for i in range(1, model.links + 1):
-        cur = pts[i]
-        for k in range(d):
-            if np.isfinite(cur[k]) and np.isfinite(prev[k]):
-                items.append((i, k, float(cur[k] - prev[k]), bound + prev_bound))
-        prev, prev_bound = cur, bound
-    return items
+    first = 0 if model.root == "free" else 1
+    return [
+        (i, k, float(pts[i, k]), bound)
+        for i in range(first, model.links + 1)
+        for k in range(d)
+        if np.isfinite(pts[i, k])
+    ]
+
+
+def _initial_joints(problem: ChainProblem, region: Region, points) -> NDArray[np.float64]:
+    """Joint bounds before any link is fused: the observation boxes, the root's guides."""
+    model = problem.model
+    d = model.image_dim
+    pts = np.asarray(points, dtype=float).reshape(model.links + 1, d)
+    bound = problem.observation_bound
+    J = np.empty((model.links + 1, d, 2))
+    J[..., 0] = np.where(np.isfinite(pts), pts - bound, -np.inf)
+    J[..., 1] = np.where(np.isfinite(pts), pts + bound, np.inf)
+    if model.root == "fixed":
+        J[0, :, 0] = J[0, :, 1] = np.asarray(model.root_position)
+    else:
+        t = problem.layout.t
+        J[0, :, 0] = np.maximum(J[0, :, 0], region.lower[t])
+        J[0, :, 1] = np.minimum(J[0, :, 1], region.upper[t])
+    return J
+
+
+def _cos_range(a: float, b: float) -> tuple[float, float]:
+    """Range of ``cos`` over ``[a, b]``."""
+    if b - a >= 2 * math.pi:
+        return -1.0, 1.0
+    ca, cb = math.cos(a), math.cos(b)
+    lo, hi = min(ca, cb), max(ca, cb)
+    if (
+        math.floor(b / (2 * math.pi)) > math.floor(a / (2 * math.pi))
+        or b // (2 * math.pi) * (2 * math.pi) == b
+    ):
+        hi = 1.0
+    if math.floor((b - math.pi) / (2 * math.pi)) > math.floor((a - math.pi) / (2 * math.pi)):
+        lo = -1.0
+    return lo, hi
+
+
+def _link_box_range(problem: ChainProblem, st: _Static, region: Region, link: int, k: int):
+    """Bounds of the link's image component ``r_i g_k(α)`` over the region's guides."""
+    zi = st.mode_z[link - 1]
+    r_lo, r_hi = float(region.lower[zi[-1]]), float(region.upper[zi[-1]])
+    if problem.model.space == "3d":
+        return -max(abs(r_lo), abs(r_hi)), max(abs(r_lo), abs(r_hi))
+    c_lo, c_hi = _cos_range(float(region.lower[zi[0]]), float(region.upper[zi[0]]))
+    cands = [r_lo * c_lo, r_lo * c_hi, r_hi * c_lo, r_hi * c_hi]
+    return min(cands), max(cands)
+
+
+def _joint_range(problem, st, region: Region, J, i: int, k: int) -> tuple[float, float]:
+    """Bounds of joint ``i``'s image coordinate ``k``, filling unobserved joints from the chain."""
+    lo, hi = J[i, k]
+    if np.isfinite(lo) and np.isfinite(hi):
+        return float(lo), float(hi)
+    if i == 0:
+        return float(lo), float(hi)
+    plo, phi = _joint_range(problem, st, region, J, i - 1, k)
+    llo, lhi = _link_box_range(problem, st, region, i, k)
+    return max(float(lo), plo + llo), min(float(hi), phi + lhi)
 
 
 def _apply_item(problem, st, region, item, config) -> list[Region]:
@@ -736,8 +869,31 @@ def _apply_item(problem, st, region, item, config) -> list[Region]:
         if lower[j] > upper[j]:
             return []
         r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
-        return [] if r is None else [r]
-    return _apply_mode_observation(problem, st, region, link, k, y, dy, config)
+        if r is None:
+            return []
+        J = r.joints.copy()
+        J[0, k] = [max(J[0, k, 0], lower[j]), min(J[0, k, 1], upper[j])]
+        return [replace(r, joints=J)]
+    # the link's image component p = u_i - u_{i-1} lies in [y - dy - U_hi, y + dy - U_lo]
+    u_lo, u_hi = _joint_range(problem, st, region, region.joints, link - 1, k)
+    if not (np.isfinite(u_lo) and np.isfinite(u_hi)):
+        return [region]  # the link's root joint is unbounded: nothing to learn
+    if u_lo > u_hi:
+        return []
+    y_star = y - 0.5 * (u_lo + u_hi)
+    dy_star = dy + 0.5 * (u_hi - u_lo)
+    return _apply_mode_observation(
+        problem,
+        st,
+        region,
+        link,
+        k,
+        y_star,
+        dy_star,
+        config,
+        joint_root=(u_lo, u_hi),
+        joint_obs=(y - dy, y + dy),
+    )
 
 
 def update_regions(
@@ -754,6 +910,8 @@ def update_regions(
     config = config or SetMemberConfig()
     st = _static(problem)
     items = _observation_items(problem, np.asarray(points, dtype=float))
+    if region.joints is None:
+        region = replace(region, joints=_initial_joints(problem, region, points))
     regions = [region]
     for _ in range(config.passes):
         for item in items:
@@ -855,7 +1013,9 @@ def _recentre_orientation(problem: ChainProblem, region: Region) -> Region:
     lower, upper = region.lower.copy(), region.upper.copy()
     lower[lay.omega] -= w
     upper[lay.omega] -= w
-    return replace(region, center=center, lower=lower, upper=upper, orientation=q / np.linalg.norm(q))
+    return replace(
+        region, center=center, lower=lower, upper=upper, orientation=q / np.linalg.norm(q)
+    )
 
 
 def step(

@@ -16,7 +16,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from .chain import ChainModel
 
-__all__ = ["ChainSequence", "smooth_motion", "observe", "make_sequence", "rotation_motion"]
+__all__ = [
+    "ChainSequence",
+    "smooth_motion",
+    "sinusoid_motion",
+    "keyframe_motion",
+    "rotation_motion",
+    "observe",
+    "make_sequence",
+]
 
 
 @dataclass(frozen=True)
@@ -53,8 +61,9 @@ class ChainSequence:
         return x
 
 
-def _feasible(theta: NDArray[np.float64], phi: NDArray[np.float64], b: NDArray[np.float64],
-              margin: float) -> bool:
+def _feasible(
+    theta: NDArray[np.float64], phi: NDArray[np.float64], b: NDArray[np.float64], margin: float
+) -> bool:
     return bool(np.all(phi @ theta <= b - margin))
 
 
@@ -104,9 +113,7 @@ def smooth_motion(
     return out
 
 
-def rotation_motion(
-    start: ArrayLike, stop: ArrayLike, frames: int
-) -> NDArray[np.float64]:
+def rotation_motion(start: ArrayLike, stop: ArrayLike, frames: int) -> NDArray[np.float64]:
     """Linear interpolation of joint angles from ``start`` to ``stop`` over ``frames``."""
     start = np.asarray(start, dtype=float)
     stop = np.asarray(stop, dtype=float)
@@ -244,8 +251,13 @@ def keyframe_motion(
     def draw() -> NDArray[np.float64]:
         nonlocal center
         if rng.random() < limit_prob:
-            res = linprog(-rng.normal(size=n), A_ub=phi, b_ub=bm, bounds=list(zip(lo, hi)),
-                          method="highs")
+            res = linprog(
+                -rng.normal(size=n),
+                A_ub=phi,
+                b_ub=bm,
+                bounds=list(zip(lo, hi, strict=True)),
+                method="highs",
+            )
             if res.status == 0:
                 return np.asarray(res.x)
         for _ in range(10000):

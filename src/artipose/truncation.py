@@ -49,8 +49,9 @@ def standard_truncated_moments(c: float) -> tuple[float, float]:
         x = -c
         inv2 = 1.0 / (x * x)
         # var = x^-2 - 6x^-4 + 50x^-6 - 518x^-8 + 6354x^-10 - 89782x^-12
-        poly = (((((-89782.0 * inv2 + 6354.0) * inv2 - 518.0) * inv2 + 50.0) * inv2 - 6.0) * inv2
-                + 1.0)
+        poly = (
+            (((-89782.0 * inv2 + 6354.0) * inv2 - 518.0) * inv2 + 50.0) * inv2 - 6.0
+        ) * inv2 + 1.0
         var = inv2 * poly
         ratio = _SQRT_2_OVER_PI / float(erfcx(-c / math.sqrt(2.0)))
         return -ratio, var
@@ -126,9 +127,7 @@ def truncate_interval(g: Gaussian, phi: ArrayLike, lo: float, hi: float) -> Gaus
     return _rank_one(g, phi, s, mu, var)
 
 
-def truncate_all(
-    g: Gaussian, phi: ArrayLike, b: ArrayLike
-) -> tuple[Gaussian, NDArray[np.float64]]:
+def truncate_all(g: Gaussian, phi: ArrayLike, b: ArrayLike) -> tuple[Gaussian, NDArray[np.float64]]:
     """Cut ``g`` by every half-space ``φ_k^T x <= b_k`` in turn (sec. 4.4).
 
     The faces are taken in descending order of their standardised distance

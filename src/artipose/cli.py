@@ -1,0 +1,499 @@
+"""The ``artipose`` command line.
+
+Subcommands
+-----------
+``artipose refine MODEL.toml OBSERVATIONS.csv --method ellipsoid|ekf --out DIR``
+    Stage 2 on your own chain: shape and pose over a sequence, as guaranteed ranges
+    (guided ellipsoids) or as Gaussian hypotheses (EKF baseline). Writes ``estimate.json``,
+    ``summary.json`` and figures into DIR.
+``artipose experiment NAME --out DIR [--seed N]`` / ``artipose experiment --list``
+    The thesis' reproducible experiments; writes ``metrics.json`` and figures into DIR.
+
+Every bad input ends with one line ``artipose: error: <message>`` on stderr and exit
+code 2; nothing is written in that case. Progress bars go to stderr, summaries to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import __version__
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_FAILURE = 1  # an unexpected failure while writing the results
+EXIT_USAGE = 2  # bad input: arguments or files
+
+
+class CLIError(Exception):
+    """A bad input found by the command line itself; ``str(err)`` is one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors in the same form as every other error."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"artipose: error: {message} (see '{self.prog} --help')\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a non-negative integer, got {text!r}"
+        ) from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+def _check_out(out: str) -> Path:
+    """The output folder; refused if it exists and is not a folder (nothing is created)."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise CLIError(f"{out}: exists and is not a directory (--out expects a directory)")
+    return path
+
+
+# ----------------------------------------------------------------------------------------
+# refine
+# ----------------------------------------------------------------------------------------
+
+
+def _plot_order(names: Sequence[str], links: int) -> list[str]:
+    """Names to draw: root, joint angles, cumulative angles, lengths (ω is left out: it is
+    re-centred into the orientation every frame)."""
+    out = [s for s in ("u0", "v0") if s in names]
+    out += [f"theta{i}" for i in range(1, links + 1)]
+    out += [f"theta_star{i}" for i in range(2, links + 1) if f"theta_star{i}" in names]
+    out += [f"r{i}" for i in range(1, links + 1)]
+    return out
+
+
+def _cumulative_rows(names: Sequence[str], links: int) -> NDArray[np.float64]:
+    """Rows ``a`` (links - 1, n) with ``a @ x = θ*_i`` for ``i = 2..links``."""
+    rows = np.zeros((max(links - 1, 0), len(names)))
+    for i in range(2, links + 1):
+        for k in range(1, i + 1):
+            rows[i - 2, names.index(f"theta{k}")] = 1.0
+    return rows
+
+
+def _named(names: Sequence[str], values: NDArray[np.float64]) -> dict[str, float]:
+    return {s: float(v) for s, v in zip(names, values, strict=True)}
+
+
+def _refine(args: argparse.Namespace) -> int:
+    from .chain import ChainModel
+    from .modelfile import load_model, load_observations
+
+    method = args.method
+    if method == "ekf" and args.criterion is not None:
+        raise CLIError("--criterion applies to --method ellipsoid only")
+    if method == "ellipsoid" and args.beam is not None:
+        raise CLIError("--beam applies to --method ekf only")
+    model_path, obs_path = os.fspath(args.model), os.fspath(args.observations)
+    spec = load_model(model_path)  # the model first: its errors come before the data's
+    obs = load_observations(obs_path, spec)
+    out = _check_out(args.out)
+    model = ChainModel(spec.links, spec.space, spec.root, spec.root_position)
+    header = {"model": model_path, "observations": obs_path, "method": method}
+    if method == "ellipsoid":
+        estimate, summary, figures = _refine_ellipsoid(args, spec, model, obs)
+    else:
+        estimate, summary, figures = _refine_ekf(args, spec, model, obs)
+    estimate = header | {k: v for k, v in estimate.items() if k != "method"}
+    summary = header | summary
+
+    from .output import write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "estimate.json", estimate)
+    written = ["estimate.json"]
+    for name, draw in figures:
+        draw(out / name)
+        written.append(name)
+    for stale in ("regions.png", "hypotheses.png"):  # left by an earlier run into DIR
+        if stale not in written:
+            (out / stale).unlink(missing_ok=True)
+    write_json(out / "summary.json", summary)
+    written.append("summary.json")
+    if not args.quiet:
+        _print_refine_summary(summary, out, written)
+    return EXIT_OK
+
+
+def _refine_ellipsoid(args, spec, model, obs):
+    from . import setmember
+    from .refine import run_setmember
+    from .setmember import ChainProblem, SetMemberConfig
+
+    cons = spec.constraints()
+    if cons.names != model.layout(False).names:  # the two modules must agree
+        raise RuntimeError(f"parameter order differs: {cons.names} vs {model.layout(False).names}")
+    problem = ChainProblem(
+        model=model,
+        phi=np.asarray(cons.phi),
+        b=np.asarray(cons.b),
+        observation_bound=spec.observation_bound,
+        angle_change=spec.angle_change_bound,
+        root_change=spec.root_change_bound,
+        rotation_change=spec.rotation_change_bound,
+    )
+    config = SetMemberConfig() if args.criterion is None else SetMemberConfig(
+        criterion=args.criterion
+    )
+    lower, upper = spec.initial_bounds()
+    try:  # the estimator's own check of the initial region (load_model checked it by LP)
+        setmember.initial_region(problem, lower, upper, None, config)
+    except ValueError as err:
+        raise CLIError(f"{spec.path}: {err}") from None
+    t0 = time.perf_counter()
+    track = run_setmember(problem, lower, upper, obs.points, frames=obs.frames, config=config,
+                          progress=not args.quiet)
+    elapsed = time.perf_counter() - t0
+
+    estimate = track.to_json()
+    estimate["config"] = {"criterion": config.criterion}
+    if model.space == "3d":  # ω is relative to each region's orientation quaternion
+        for frame, regions in zip(estimate["frames"], track.regions, strict=True):
+            for item, region in zip(frame["regions"], regions, strict=True):
+                item["orientation"] = [float(v) for v in region.orientation]
+
+    names = list(track.names)
+    lo, hi = track.bounds()
+    counts = track.counts()
+    summary = {
+        "frames": int(len(track.frames)),
+        "first_frame": int(track.frames[0]),
+        "last_frame": int(track.frames[-1]),
+        "seconds_per_frame": elapsed / len(track.frames),
+        "final_regions": int(counts[-1]),
+        "max_regions": int(counts.max()),
+        "final_bounds": {s: [float(lo[-1, j]), float(hi[-1, j])] for j, s in enumerate(names)},
+    }
+
+    pick = _plot_order(names, model.links)
+    idx = [names.index(s) for s in pick]
+    per_region = [[(r.lower[idx], r.upper[idx]) for r in regs] for regs in track.regions]
+
+    def ranges(path: Path) -> None:
+        from . import viz
+
+        viz.plot_ranges(path, track.frames, pick, lo[:, idx], hi[:, idx], per_region=per_region,
+                        title=f"guided ellipsoids: {Path(obs.path).name}")
+
+    def regions(path: Path) -> None:
+        from . import viz
+
+        viz.plot_counts(path, track.frames, counts, title="regions per frame")
+
+    figures: list[tuple[str, Callable[[Path], None]]] = [("ranges.png", ranges)]
+    if counts.max() > 1:
+        figures.append(("regions.png", regions))
+    return estimate, summary, figures
+
+
+def _refine_ekf(args, spec, model, obs):
+    from . import ekf
+    from .refine import run_ekf
+
+    layout = model.layout(True)
+    names = list(layout.names)
+    cons = spec.constraints().embed(layout.names)
+    problem = ekf.EKFProblem(
+        model=model,
+        phi=np.asarray(cons.phi),
+        b=np.asarray(cons.b),
+        observation_std=(
+            spec.ekf_observation_std
+            if spec.ekf_observation_std is not None
+            else spec.observation_bound / math.sqrt(3.0)  # std of a uniform error in ±bound
+        ),
+        acceleration_std=(
+            spec.ekf_acceleration_std
+            if spec.ekf_acceleration_std is not None
+            else spec.angle_change_bound / 2.0
+        ),
+        root_std=spec.root_change_bound,
+        rotation_std=spec.rotation_change_bound,
+    )
+    mean = np.zeros(layout.size)
+    std = np.zeros(layout.size)
+    for s, (lo, hi) in spec.initial.items():
+        j = names.index(s)
+        mean[j] = 0.5 * (lo + hi)
+        std[j] = 0.5 * (hi - lo)
+    std[layout.dtheta] = spec.angle_change_bound  # velocities: mean 0
+    config = ekf.EKFConfig() if args.beam is None else ekf.EKFConfig(beam=args.beam)
+    t0 = time.perf_counter()
+    track = run_ekf(problem, mean, std, obs.points, frames=obs.frames, config=config,
+                    progress=not args.quiet)
+    elapsed = time.perf_counter() - t0
+
+    estimate = track.to_json()
+    estimate["config"] = {"beam": config.beam, "observation_std": problem.observation_std,
+                          "acceleration_std": problem.acceleration_std}
+    if model.space == "3d":  # ω is relative to each hypothesis' orientation quaternion
+        for frame, hyps in zip(estimate["frames"], track.hypotheses, strict=True):
+            for item, hyp in zip(frame["hypotheses"], hyps, strict=True):
+                item["orientation"] = [float(v) for v in hyp.orientation]
+
+    # the best hypothesis, with the cumulative angles θ*_2..θ*_n and their std
+    A = _cumulative_rows(names, model.links)
+    best = [h[0].gaussian for h in track.hypotheses]
+    star = [f"theta_star{i}" for i in range(2, model.links + 1)]
+    all_names = names + star
+    mean_t = np.array([np.concatenate([g.mean, A @ g.mean]) for g in best])
+    var_t = np.array(
+        [np.concatenate([np.diag(g.cov), np.einsum("ki,ij,kj->k", A, g.cov, A)]) for g in best]
+    )
+    std_t = np.sqrt(np.maximum(var_t, 0.0))
+    counts = track.counts()
+    summary = {
+        "frames": int(len(track.frames)),
+        "first_frame": int(track.frames[0]),
+        "last_frame": int(track.frames[-1]),
+        "seconds_per_frame": elapsed / len(track.frames),
+        "final_hypotheses": int(counts[-1]),
+        "max_hypotheses": int(counts.max()),
+        "final_mean": _named(all_names, mean_t[-1]),
+        "final_std": _named(all_names, std_t[-1]),
+    }
+
+    pick = _plot_order(all_names, model.links)
+    idx = [all_names.index(s) for s in pick]
+
+    def gaussian(path: Path) -> None:
+        from . import viz
+
+        viz.plot_gaussian_track(path, track.frames, pick, mean_t[:, idx], std_t[:, idx],
+                                title=f"EKF, best hypothesis: {Path(obs.path).name}")
+
+    def hypotheses(path: Path) -> None:
+        from . import viz
+
+        viz.plot_counts(path, track.frames, counts, label="hypotheses",
+                        title="hypotheses per frame")
+
+    figures: list[tuple[str, Callable[[Path], None]]] = [("ekf.png", gaussian)]
+    if counts.max() > 1:
+        figures.append(("hypotheses.png", hypotheses))
+    return estimate, summary, figures
+
+
+def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
+    method = summary["method"]
+    span = f"{summary['first_frame']}..{summary['last_frame']}"
+    print(
+        f"{method}: {summary['frames']} frames ({span}), "
+        f"{summary['seconds_per_frame']:.3g} s per frame"
+    )
+    if method == "ellipsoid":
+        print(f"final frame: {summary['final_regions']} region(s); bounds:")
+        for s, (lo, hi) in summary["final_bounds"].items():
+            print(f"  {s:<12} [{lo + 0.0:.4g}, {hi + 0.0:.4g}]")  # + 0.0: no "-0"
+    else:
+        print(f"final frame: best of {summary['final_hypotheses']} hypothesis(es); mean ± std:")
+        for s, m in summary["final_mean"].items():
+            print(f"  {s:<12} {m:.4g} ± {summary['final_std'][s]:.2g}")
+    print(f"wrote {', '.join(written)} to {out}")
+
+
+# ----------------------------------------------------------------------------------------
+# experiment
+# ----------------------------------------------------------------------------------------
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list | tuple) and len(value) == 2 and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in value
+    ):
+        return f"[{_fmt(value[0])}, {_fmt(value[1])}]"
+    return ""
+
+
+def _metric_lines(metrics: dict, prefix: str = "", depth: int = 0) -> list[str]:
+    """Scalars (and pairs) of the metrics, one level of nesting spelled out; long lists skipped."""
+    lines: list[str] = []
+    for key, value in metrics.items():
+        if depth == 0 and key in ("experiment", "seed"):
+            continue
+        name = f"{prefix}{key}"
+        text = _fmt(value)
+        if text:
+            lines.append(f"  {name}: {text}")
+        elif isinstance(value, dict):
+            parts = [f"{k} {_fmt(v)}" for k, v in value.items() if _fmt(v)]
+            if parts and len(parts) == len(value):
+                lines.append(f"  {name}: " + ", ".join(parts))
+            elif depth < 1:
+                lines.extend(_metric_lines(value, f"{name}.", depth + 1))
+            elif parts:
+                lines.append(f"  {name}: " + ", ".join(parts))
+        elif isinstance(value, list) and depth == 0:
+            if len(value) <= 8 and all(_fmt(v) for v in value):
+                lines.append(f"  {name}: [{', '.join(_fmt(v) for v in value)}]")
+            else:
+                lines.append(f"  {name}: {len(value)} values")
+    return lines
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from .experiments import EXPERIMENTS
+
+    if args.list:
+        if args.name is not None:
+            raise CLIError("give either an experiment NAME or --list, not both")
+        width = max(len(name) for name in EXPERIMENTS)
+        for name, exp in EXPERIMENTS.items():
+            print(f"{name:<{width}}  {exp.summary}")
+        return EXIT_OK
+    if args.name is None:
+        raise CLIError(
+            "expected an experiment NAME or --list; known: " + ", ".join(EXPERIMENTS)
+        )
+    if args.name not in EXPERIMENTS:
+        raise CLIError(f"unknown experiment {args.name!r}; known: {', '.join(EXPERIMENTS)}")
+    if args.out is None:
+        raise CLIError("the argument --out DIR is required to run an experiment")
+    out = _check_out(args.out)
+
+    from .experiments import run_experiment
+    from .output import write_json
+
+    t0 = time.perf_counter()
+    metrics = run_experiment(args.name, args.seed, out)
+    elapsed = time.perf_counter() - t0
+    path = write_json(out / "metrics.json", metrics)
+    started = time.time() - elapsed - 1.0
+    figures = sorted(p.name for p in out.glob("*.png") if p.stat().st_mtime >= started)
+    print(f"experiment {metrics.get('experiment', args.name)} (seed {metrics.get('seed')}), "
+          f"{elapsed:.1f} s:")
+    lines = _metric_lines(metrics)
+    print("\n".join(lines[:20] + (["  ..."] if len(lines) > 20 else [])))
+    print(f"wrote {path}" + (f" and {', '.join(figures)}" if figures else ""))
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------
+# the parser
+# ----------------------------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="artipose",
+        description="Shape and pose of articulated chains from monocular video (stage 2: "
+        "guided-ellipsoid set-membership estimation and an EKF baseline).",
+    )
+    parser.add_argument("--version", action="version", version=f"artipose {__version__}")
+    # Later subcommands (track, run, lift, simulate) are added here, each with its own
+    # _add_<name>(sub) and handler; main() dispatches on args.handler.
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    refine = sub.add_parser(
+        "refine",
+        help="estimate shape and pose of your chain over a sequence",
+        description="Estimate the link lengths and joint angles of a chain from its observed "
+        "joints, frame by frame. Writes estimate.json, summary.json and figures into DIR.",
+    )
+    refine.add_argument("model", metavar="MODEL.toml", help="the chain, its prior and noise")
+    refine.add_argument(
+        "observations", metavar="OBSERVATIONS.csv",
+        help="frame,joint,u (2d) or frame,joint,u,v (3d); a missing row = unobserved",
+    )
+    refine.add_argument(
+        "--method", required=True, choices=("ellipsoid", "ekf"),
+        help="ellipsoid: guaranteed ranges (guided ellipsoids); ekf: Gaussian hypotheses",
+    )
+    refine.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    refine.add_argument(
+        "--criterion", choices=("trace", "det"), default=None,
+        help="ellipsoid only: fuse slabs by minimum trace (default) or determinant",
+    )
+    refine.add_argument(
+        "--beam", type=_positive_int, default=None, metavar="B",
+        help="ekf only: hypotheses kept per frame (default 4)",
+    )
+    refine.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    refine.set_defaults(handler=_refine)
+
+    experiment = sub.add_parser(
+        "experiment",
+        help="run a reproducible thesis experiment",
+        description="Run one of the thesis' experiments on simulated data; writes "
+        "metrics.json and figures into DIR.",
+    )
+    experiment.add_argument("name", nargs="?", metavar="NAME", help="see --list")
+    experiment.add_argument("--list", action="store_true", help="list the experiments")
+    experiment.add_argument("--out", metavar="DIR", help="output folder")
+    experiment.add_argument(
+        "--seed", type=_seed, default=None, metavar="N",
+        help="random seed (default: the experiment's own)",
+    )
+    experiment.set_defaults(handler=_experiment)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0 ok, 2 bad input, 1 other failure)."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, --version, argument errors
+        code = stop.code
+        return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_USAGE)
+    if getattr(args, "handler", None) is None:
+        print(
+            "artipose: error: expected a command: refine or experiment (see 'artipose --help')",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+
+    from .modelfile import InputError
+
+    try:
+        return args.handler(args)
+    except (InputError, CLIError) as err:
+        print(f"artipose: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as err:  # writing the results
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"artipose: error: {where}{err.strerror or err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print("artipose: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,481 @@
+"""The thesis' stage-2 experiments, reproduced (ch. 4-5, tables 4.1 and 5.1-5.3).
+
+Every experiment is a function ``run(seed, out) -> dict`` registered in
+:data:`EXPERIMENTS`: it simulates a 2-D three-link object with its root fixed
+at the origin, observed by a 1-D camera (each joint and the tip), runs the
+estimators, writes figures into ``out`` (when given) and returns the metrics
+that ``artipose experiment NAME`` stores in ``metrics.json``.
+
+The true motions are not tabulated in the thesis; each experiment generates
+motions that satisfy the constraints and show the events the thesis
+describes, from the seed. Nothing is tuned to one seed: the slow test suite
+runs every experiment on ten further seeds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import ekf
+from .chain import ChainModel
+from .constraints import parse_rules
+from .refine import EKFTrack, SetMemberTrack, run_ekf, run_setmember
+from .setmember import ChainProblem, SetMemberConfig
+from .sim import ChainSequence, keyframe_motion, make_sequence, rotation_motion
+
+__all__ = ["EXPERIMENTS", "Experiment", "run_experiment", "lost_frame"]
+
+PI = math.pi
+
+# Table 4.1 (EKF experiments)
+TABLE_41_RULES = (
+    "|theta1 - theta2| <= pi/4",
+    "|theta2 - theta3| <= pi/6",
+    "0 <= theta1 <= 3*pi/4",
+    "0 <= theta2 <= pi/2",
+    "0 <= theta3 <= pi/2",
+    "|r1 - r2| <= 40",
+    "|r2 - r3| <= 10",
+    "30 <= r1 <= 90",
+    "25 <= r2 <= 70",
+    "25 <= r3 <= 70",
+)
+# Table 5.1 (ellipsoid experiments)
+TABLE_51_RULES = (
+    "|theta2 - theta3| <= pi/6",
+    "0 <= theta2 <= pi/2",
+    "0 <= theta3 <= pi/2",
+    "|r1 - r2| <= 15",
+    "|r2 - r3| <= 15",
+    "60 <= r1 <= 80",
+    "50 <= r2 <= 70",
+    "40 <= r3 <= 60",
+)
+OBSERVATION_BOUND = 3.0  # px, table 5.1
+ANGLE_CHANGE = 0.1  # rad per frame, the bound the ellipsoid method assumes
+EKF_OBSERVATION_VAR = 5.0  # px², table 4.1
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A registered experiment: its runner and a one-line description."""
+
+    name: str
+    summary: str
+    run: Callable[[int, Path | None], dict]
+    default_seed: int
+
+
+def _model() -> ChainModel:
+    return ChainModel(3, "2d", "fixed")
+
+
+def ellipsoid_problem(rules=TABLE_51_RULES, angle_change: float = ANGLE_CHANGE) -> ChainProblem:
+    """Table 5.1: constraints, ±3 px observation error, bounded angle change per frame."""
+    model = _model()
+    cons = parse_rules(rules, model.layout(False).names)
+    return ChainProblem(model, cons.phi, cons.b, OBSERVATION_BOUND, angle_change)
+
+
+def ekf_problem(rules=TABLE_41_RULES, acceleration_std: float = 0.03) -> ekf.EKFProblem:
+    """Table 4.1: constraints and observation noise variance 5 px²."""
+    model = _model()
+    cons = parse_rules(rules, model.layout(True).names)
+    return ekf.EKFProblem(model, cons.phi, cons.b, math.sqrt(EKF_OBSERVATION_VAR), acceleration_std)
+
+
+def _angle_rows(rules) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The angle-only constraints as rows over (θ1, θ2, θ3), for generating motions."""
+    names = ("theta1", "theta2", "theta3")
+    rows, bs = [], []
+    for rule in rules:
+        if "r" in rule.replace("theta", ""):
+            continue
+        c = parse_rules([rule], names)
+        rows.append(c.phi)
+        bs.append(c.b)
+    return np.vstack(rows), np.concatenate(bs)
+
+
+def _truth_states(seq: ChainSequence, velocities: bool = False) -> NDArray[np.float64]:
+    return np.array([seq.state(t, velocities) for t in range(seq.theta.shape[0])])
+
+
+def _initial_box(seq: ChainSequence, angle_hw: float, length_hw: float, rng) -> tuple:
+    """Initial intervals: truth ± half-width, the truth at a random place inside (not the centre)."""
+    x = seq.state(0)
+    lay = seq.model.layout(False)
+    hw = np.zeros(lay.size)
+    hw[lay.theta] = angle_hw
+    hw[lay.r] = length_hw
+    shift = rng.uniform(-0.5, 0.5, size=lay.size) * hw
+    return x - hw + shift, x + hw + shift
+
+
+def lost_frame(held: NDArray[np.bool_], frames: NDArray, min_run: int = 5) -> int | None:
+    """First frame after which the truth stays outside (``held`` False to the end).
+
+    None when the last ``min_run`` frames are not all lost (a single miss of a
+    2σ range at the end is chance, not a lost track).
+    """
+    held = np.asarray(held, dtype=bool)
+    if held.size == 0 or held[-1]:
+        return None
+    last_held = np.flatnonzero(held)
+    start = int(last_held[-1]) + 1 if last_held.size else 0
+    if held.size - start < min_run:
+        return None
+    return int(frames[start])
+
+
+def _ellipsoid_summary(track: SetMemberTrack, truth: NDArray, lay) -> dict:
+    lo, hi = track.bounds()
+    r = np.arange(lay.r.start, lay.r.stop)
+    contained = track.contains(truth)
+    final = {f"r{i + 1}": float(0.5 * (hi[-1, j] - lo[-1, j])) for i, j in enumerate(r)}
+    bounds = {
+        f"r{i + 1}": [float(lo[-1, j]), float(hi[-1, j])] for i, j in enumerate(r)
+    }
+    return {
+        "containment": float(np.mean(contained)),
+        "uncontained_frames": [int(f) for f in track.frames[~contained]],
+        "final_halfwidth": final,
+        "final_bounds": bounds,
+        "max_regions": int(track.counts().max()),
+        "final_regions": int(track.counts()[-1]),
+    }
+
+
+def _plot_ellipsoid(track: SetMemberTrack, truth: NDArray, out: Path, stem: str, title: str):
+    from . import viz
+
+    lo, hi = track.bounds()
+    names = track.names
+    n = track.problem.model.links
+    G = track.problem.guide_matrix
+    z_true = truth @ G.T
+    pick = ["theta1"] + [f"theta_star{i}" for i in range(2, n + 1)] + [f"r{i}" for i in range(1, n + 1)]
+    idx = [names.index(p) for p in pick]
+    labels = ["theta_star1"] + pick[1:]
+    per_region = [[(r.lower[idx], r.upper[idx]) for r in regs] for regs in track.regions]
+    viz.plot_ranges(out / f"{stem}.png", track.frames, labels, lo[:, idx], hi[:, idx],
+                    z_true[:, idx], per_region=per_region, title=title)
+    if track.counts().max() > 1:
+        viz.plot_counts(out / f"{stem}_regions.png", track.frames, track.counts(), title=title)
+
+
+def _plot_ekf(track: EKFTrack, truth: NDArray, out: Path, stem: str, title: str):
+    from . import viz
+
+    mean, std = track.best()
+    names = ["theta1", "theta3", "r1", "r3"]
+    idx = [track.names.index(n) for n in names]
+    viz.plot_gaussian_track(out / f"{stem}.png", track.frames, names, mean[:, idx], std[:, idx],
+                            truth[:, idx], title=title)
+    if track.counts().max() > 1:
+        viz.plot_counts(out / f"{stem}_hypotheses.png", track.frames, track.counts(),
+                        label="hypotheses", title=title)
+
+
+# --------------------------------------------------------------------------- EKF (ch. 4)
+def _ekf_sequence(seed: int) -> tuple[ChainSequence, NDArray, NDArray]:
+    """Table 4.1: link 3 rotates upwards through the pose parallel to the image (θ*_3 = π near
+    frame 24); both depth branches satisfy the constraints until |θ2 - θ3| <= π/6 rules out
+    the mirrored one (about frame 32). Initial estimate: angles truth ± 0.2 rad (variance
+    0.2 rad²), lengths truth ± 10 px (variance 400 px²), r3 too long as in fig. 4.3.
+
+    Returns the sequence and the initial mean and standard deviation of the EKF.
+    """
+    rng = np.random.default_rng(seed)
+    model = _model()
+    a = np.array([0.9, 0.9, 1.04]) + rng.uniform(-0.03, 0.03, 3)
+    b = np.array([0.95, 1.1, 1.54]) + rng.uniform(-0.02, 0.02, 3)
+    theta = np.vstack([rotation_motion(a, b, 20), np.tile(b, (20, 1))])
+    r = np.array([60.0, 50.0, 45.0])
+    seq = make_sequence(model, theta, r, noise="gauss", std=math.sqrt(EKF_OBSERVATION_VAR), rng=rng)
+    lay = model.layout(True)
+    mean = seq.state(0, True)
+    mean[lay.theta] += 0.2 * rng.choice([-1.0, 1.0], 3)
+    mean[lay.r] += 10.0 * np.array([rng.choice([-1.0, 1.0]), rng.choice([-1.0, 1.0]), 1.0])
+    std = np.zeros(lay.size)
+    std[lay.theta] = math.sqrt(0.2)
+    std[lay.dtheta] = 0.05
+    std[lay.r] = 20.0
+    return seq, mean, std
+
+
+def _theta_star_row(lay, i: int) -> NDArray[np.float64]:
+    """Row ``a`` with ``a^T x = θ*_i``, the direction of link ``i`` in the plane."""
+    a = np.zeros(lay.size)
+    a[lay.theta.start : lay.theta.start + i] = 1.0
+    return a
+
+
+def _ekf_metrics(track: EKFTrack, truth: NDArray) -> dict:
+    names = track.names
+    held = track.held(truth, _theta_star_row(track.problem.layout, 3))
+    mean, std = track.best()
+    lay = track.problem.layout
+    errors = {
+        n: float(abs(mean[-1, names.index(n)] - truth[-1, names.index(n)]))
+        for n in [*names[lay.theta], *names[lay.r]]
+    }
+    return {
+        "lost_frame": lost_frame(held, track.frames),
+        "held_fraction": float(np.mean(held)),
+        "max_hypotheses": int(track.counts().max()),
+        "final_abs_error": errors,
+    }
+
+
+def run_ekf_truncation(seed: int, out: Path | None) -> dict:
+    """Single EKF with constraint truncation loses link 3 (fig. 4.4-4.5)."""
+    seq, mean, std = _ekf_sequence(seed)
+    problem = ekf_problem()
+    t0 = time.perf_counter()
+    track = run_ekf(problem, mean, std, seq.points, config=ekf.EKFConfig(beam=1, mirror=False))
+    elapsed = time.perf_counter() - t0
+    truth = _truth_states(seq, True)
+    metrics = _ekf_metrics(track, truth) | {"frames": len(track.frames),
+                                            "seconds_per_frame": elapsed / len(track.frames)}
+    if out is not None:
+        _plot_ekf(track, truth, out, "ekf_truncation", "single EKF with truncation")
+    return metrics
+
+
+def run_ekf_multi(seed: int, out: Path | None) -> dict:
+    """Several EKF hypotheses from mirrored linearisations keep the track (fig. 4.10-4.14)."""
+    seq, mean, std = _ekf_sequence(seed)
+    problem = ekf_problem()
+    t0 = time.perf_counter()
+    track = run_ekf(problem, mean, std, seq.points, config=ekf.EKFConfig(beam=4, mirror=True))
+    elapsed = time.perf_counter() - t0
+    truth = _truth_states(seq, True)
+    metrics = _ekf_metrics(track, truth) | {"frames": len(track.frames),
+                                            "seconds_per_frame": elapsed / len(track.frames)}
+    if out is not None:
+        _plot_ekf(track, truth, out, "ekf_multi", "EKF with mirrored hypotheses")
+    return metrics
+
+
+# --------------------------------------------------------------------------- static (fig. 4.15 / 5.7)
+def run_static(seed: int, out: Path | None) -> dict:
+    """An object at rest for 100 frames: the EKF gains false confidence, the ellipsoid does not."""
+    rng = np.random.default_rng(seed)
+    model = _model()
+    pose = np.array([0.7, 0.7, 0.7]) + rng.uniform(-0.05, 0.05, 3)
+    theta = np.tile(pose, (100, 1))
+    r = np.array([70.0, 60.0, 50.0])
+    # EKF: Gaussian noise of variance 5 px², length r3 initially over-estimated by 10 px
+    seq_g = make_sequence(model, theta, r, noise="gauss", std=math.sqrt(EKF_OBSERVATION_VAR), rng=rng)
+    lay = model.layout(True)
+    mean = seq_g.state(0, True)
+    mean[lay.theta] += 0.1 * rng.choice([-1.0, 1.0], 3)
+    mean[lay.r] += np.array([5.0, -5.0, 10.0])
+    std = np.zeros(lay.size)
+    std[lay.theta] = math.sqrt(0.2)
+    std[lay.dtheta] = 0.02
+    std[lay.r] = 20.0
+    # table 4.1 setting, with the usual constant-velocity model (the EKF does not know the
+    # object is at rest)
+    track = run_ekf(ekf_problem(TABLE_41_RULES, acceleration_std=0.03), mean, std, seq_g.points,
+                    config=ekf.EKFConfig(beam=1, mirror=False))
+    m, s = track.best()
+    i = lay.r.start + 2
+    truth_g = _truth_states(seq_g, True)
+    # ellipsoid: bounded noise of ±3 px, table 5.1 initial ranges
+    seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
+    lo, hi = _initial_box(seq_u, 0.1, 20.0, rng)
+    problem = ellipsoid_problem()
+    strack = run_setmember(problem, lo, hi, seq_u.points)
+    slo, shi = strack.bounds()
+    j = problem.layout.r.start + 2
+    truth_u = _truth_states(seq_u)
+    metrics = {
+        "frames": 100,
+        "ekf_std_ratio": float(s[99, i] / s[4, i]),
+        "ekf_bias_sigmas": float(abs(m[99, i] - r[2]) / s[99, i]),
+        "ekf_r3_frame5": [float(m[4, i]), float(s[4, i])],
+        "ekf_r3_frame100": [float(m[99, i]), float(s[99, i])],
+        "ellipsoid_width_ratio": float((shi[99, j] - slo[99, j]) / (shi[4, j] - slo[4, j])),
+        "ellipsoid_r3_frame5": [float(slo[4, j]), float(shi[4, j])],
+        "ellipsoid_r3_frame100": [float(slo[99, j]), float(shi[99, j])],
+        "ellipsoid_containment": float(np.mean(strack.contains(truth_u))),
+    }
+    if out is not None:
+        _plot_ekf(track, truth_g, out, "static_ekf", "EKF, object at rest (fig. 4.15)")
+        _plot_ellipsoid(strack, truth_u, out, "static_ellipsoid",
+                        "ellipsoid, object at rest (fig. 5.7)")
+    return metrics
+
+
+# --------------------------------------------------------------------------- ellipsoid (ch. 5)
+def _varied_motion(rng, frames: int, rules=TABLE_51_RULES, theta1=(-1.2, 2.4)) -> NDArray:
+    """Varied motion within the table-5.1 constraints: joints at and between their limits,
+    links passing parallel to the image, near-static holds."""
+    phi, b = _angle_rows(rules)
+    ranges = [list(theta1), [0.0, PI / 2], [0.0, PI / 2]]
+    start = np.array([0.4, 0.5, 0.6]) + rng.uniform(-0.1, 0.1, 3)
+    return keyframe_motion(frames, ranges, phi, b, max_step=0.099, limit_prob=0.7, hold=(3, 15),
+                           start=start, rng=rng)
+
+
+def run_ellipsoid(seed: int, out: Path | None) -> dict:
+    """Table 5.1, fig. 5.11-5.17: ranges contain the truth and shrink."""
+    rng = np.random.default_rng(seed)
+    model = _model()
+    r = np.array([70.0, 60.0, 50.0])
+    theta = _varied_motion(rng, 300)
+    seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
+    lo, hi = _initial_box(seq, 0.1, 20.0, rng)
+    problem = ellipsoid_problem()
+    t0 = time.perf_counter()
+    track = run_setmember(problem, lo, hi, seq.points, progress=out is not None)
+    elapsed = time.perf_counter() - t0
+    truth = _truth_states(seq)
+    metrics = {"frames": len(theta), "truth": {"r1": 70.0, "r2": 60.0, "r3": 50.0}}
+    metrics |= _ellipsoid_summary(track, truth, problem.layout)
+    metrics["seconds_per_frame"] = elapsed / len(theta)
+    if out is not None:
+        _plot_ellipsoid(track, truth, out, "ellipsoid_ranges", "guided ellipsoids (table 5.1)")
+    return metrics
+
+
+def run_multi_candidate(seed: int, out: Path | None) -> dict:
+    """Fig. 5.18: depth-flip ambiguity splits the region; |θ2 - θ3| <= π/6 prunes the wrong ones."""
+    rng = np.random.default_rng(seed)
+    model = _model()
+    r = np.array([70.0, 60.0, 50.0])
+    # link 3 swings through the parallel pose (θ*_3 = π), then link 2 does too
+    a = np.array([1.45, 0.8, 0.35]) + rng.uniform(-0.03, 0.03, 3)
+    b = np.array([1.45, 1.1, 1.25]) + rng.uniform(-0.03, 0.03, 3)
+    c = np.array([1.0, 1.5, 1.5]) + np.array([rng.uniform(-0.05, 0.05), 0.0, 0.0])
+    theta = np.vstack([np.tile(a, (5, 1)), rotation_motion(a, b, 18), rotation_motion(b, c, 15),
+                       np.tile(c, (12, 1))])
+    seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
+    lo, hi = _initial_box(seq, 0.1, 20.0, rng)
+    problem = ellipsoid_problem()
+    track = run_setmember(problem, lo, hi, seq.points)
+    truth = _truth_states(seq)
+    metrics = {"frames": len(theta)} | _ellipsoid_summary(track, truth, problem.layout)
+    metrics["regions_per_frame"] = [int(c) for c in track.counts()]
+    if out is not None:
+        _plot_ellipsoid(track, truth, out, "multi_candidate", "several ellipsoids (fig. 5.18)")
+    return metrics
+
+
+def run_sizes(seed: int, out: Path | None) -> dict:
+    """Tables 5.2-5.3, fig. 5.19-5.22: two objects of different size, same constraints and
+    initial ranges, converge to their own lengths."""
+    rng = np.random.default_rng(seed)
+    model = _model()
+    theta = _varied_motion(rng, 300)
+    problem = ellipsoid_problem()
+    lay = problem.layout
+    lo = np.zeros(lay.size)
+    hi = np.zeros(lay.size)
+    lo[lay.theta], hi[lay.theta] = theta[0] - 0.1, theta[0] + 0.1  # table 5.3 is θ ± 0.1
+    lo[lay.r], hi[lay.r] = [60.0, 50.0, 40.0], [80.0, 70.0, 60.0]
+    objects = {}
+    for name, r in (("object1", [65.0, 55.0, 45.0]), ("object2", [75.0, 65.0, 55.0])):
+        seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
+        track = run_setmember(problem, lo, hi, seq.points)
+        truth = _truth_states(seq)
+        summary = _ellipsoid_summary(track, truth, lay)
+        summary["truth"] = dict(zip(("r1", "r2", "r3"), r, strict=True))
+        summary["final_bounds_contain_truth"] = all(
+            summary["final_bounds"][k][0] <= v <= summary["final_bounds"][k][1]
+            for k, v in summary["truth"].items()
+        )
+        objects[name] = summary
+        if out is not None:
+            _plot_ellipsoid(track, truth, out, f"sizes_{name}", f"{name}: r = {r}")
+    b1, b2 = objects["object1"]["final_bounds"]["r1"], objects["object2"]["final_bounds"]["r1"]
+    return {"frames": len(theta), "objects": objects,
+            "r1_intervals_overlap": bool(b1[1] >= b2[0] and b2[1] >= b1[0])}
+
+
+def run_ekf_vs_ellipsoid(seed: int, out: Path | None) -> dict:
+    """Fig. 5.23-5.26: 90 frames of small vibration, then a rotation through the parallel pose;
+    the EKF, over-confident in a too-long r3, never generates the mirrored hypothesis."""
+    rng = np.random.default_rng(seed)
+    model = _model()
+    r = np.array([70.0, 60.0, 50.0])
+    base = np.array([1.0, 0.9, 0.75]) + rng.uniform(-0.03, 0.03, 3)
+    t = np.arange(90)
+    vib = base + 0.02 * np.sin(2 * PI * t[:, None] / rng.uniform(7, 11, 3) + rng.uniform(0, 6, 3))
+    turn_to = np.array([1.3, 1.1, 1.4])
+    theta = np.vstack([vib, rotation_motion(vib[-1], turn_to, 30), np.tile(turn_to, (20, 1))])
+    seq_g = make_sequence(model, theta, r, noise="gauss", std=math.sqrt(EKF_OBSERVATION_VAR),
+                          rng=rng)
+    lay = model.layout(True)
+    mean = seq_g.state(0, True)
+    mean[lay.theta] += 0.1 * rng.choice([-1.0, 1.0], 3)
+    mean[lay.r] += np.array([0.0, 0.0, 12.0])  # the initial r3 is too long
+    std = np.zeros(lay.size)
+    std[lay.theta] = math.sqrt(0.2)
+    std[lay.dtheta] = 0.02
+    std[lay.r] = 20.0
+    eproblem = ekf_problem(TABLE_51_RULES, acceleration_std=0.01)
+    etrack = run_ekf(eproblem, mean, std, seq_g.points, config=ekf.EKFConfig(beam=4, mirror=True))
+    etruth = _truth_states(seq_g, True)
+    eheld = etrack.held(etruth, _theta_star_row(lay, 3))
+    seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
+    lo, hi = _initial_box(seq_u, 0.1, 20.0, rng)
+    problem = ellipsoid_problem()
+    strack = run_setmember(problem, lo, hi, seq_u.points)
+    struth = _truth_states(seq_u)
+    summary = _ellipsoid_summary(strack, struth, problem.layout)
+    metrics = {
+        "frames": len(theta),
+        "ekf_lost_frame": lost_frame(eheld, etrack.frames),
+        "ekf_max_hypotheses": int(etrack.counts().max()),
+        "ellipsoid_containment": summary["containment"],
+        "ellipsoid_max_regions": summary["max_regions"],
+        "ellipsoid_final_bounds": summary["final_bounds"],
+    }
+    if out is not None:
+        _plot_ekf(etrack, etruth, out, "ekf_vs_ellipsoid_ekf", "EKF (fig. 5.25a, 5.26a)")
+        _plot_ellipsoid(strack, struth, out, "ekf_vs_ellipsoid_ellipsoid",
+                        "ellipsoid (fig. 5.25b, 5.26b)")
+    return metrics
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment("ekf-truncation", "table 4.1, fig. 4.4-4.5: the single EKF loses link 3",
+                   run_ekf_truncation, 1),
+        Experiment("ekf-multi", "fig. 4.10-4.14: mirrored EKF hypotheses keep the track",
+                   run_ekf_multi, 1),
+        Experiment("static", "fig. 4.15 vs 5.7: object at rest, EKF false confidence",
+                   run_static, 1),
+        Experiment("ellipsoid", "table 5.1, fig. 5.11-5.17: guided ellipsoids on varied motion",
+                   run_ellipsoid, 1),
+        Experiment("multi-candidate", "fig. 5.18: depth-flip hypotheses split and are pruned",
+                   run_multi_candidate, 1),
+        Experiment("sizes", "tables 5.2-5.3, fig. 5.19-5.22: two objects of different size",
+                   run_sizes, 1),
+        Experiment("ekf-vs-ellipsoid", "fig. 5.23-5.26: EKF lost after vibration, ellipsoid not",
+                   run_ekf_vs_ellipsoid, 1),
+    )
+}
+
+
+def run_experiment(name: str, seed: int | None = None, out: Path | None = None) -> dict:
+    """Run a registered experiment; ValueError naming the known ones for an unknown name."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; known: {', '.join(EXPERIMENTS)}")
+    exp = EXPERIMENTS[name]
+    seed = exp.default_seed if seed is None else seed
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    metrics = exp.run(seed, out)
+    return {"experiment": name, "seed": seed} | metrics

@@ -1,0 +1,232 @@
+"""Stage-2 drivers: run an estimator over a sequence of observations.
+
+The estimators themselves are pure step functions (:func:`artipose.setmember.step`,
+:func:`artipose.ekf.step`); this module loops them over frames (frame gaps
+are predicted through), collects the per-frame regions or hypotheses, and
+turns them into named, machine-readable summaries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm import tqdm
+
+from . import ekf, setmember
+from .setmember import ChainProblem, Region, SetMemberConfig
+
+__all__ = [
+    "SetMemberTrack",
+    "EKFTrack",
+    "run_setmember",
+    "run_ekf",
+]
+
+
+@dataclass(frozen=True)
+class SetMemberTrack:
+    """Regions per frame of a set-membership run.
+
+    Attributes
+    ----------
+    problem : ChainProblem
+    frames : (T,) int array
+    regions : list of lists of Region, one list per frame
+    """
+
+    problem: ChainProblem
+    frames: NDArray[np.int64]
+    regions: list[list[Region]]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the bounded quantities: the state, then ``theta_star2..``."""
+        return self.problem.guide_names
+
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Union over regions of the guide bounds per frame: ``lower, upper`` of shape (T, k)."""
+        lo = np.array([np.min([r.lower for r in regs], axis=0) for regs in self.regions])
+        hi = np.array([np.max([r.upper for r in regs], axis=0) for regs in self.regions])
+        return lo, hi
+
+    def counts(self) -> NDArray[np.int64]:
+        """Number of regions per frame, (T,)."""
+        return np.array([len(r) for r in self.regions])
+
+    def contains(self, truth: ArrayLike) -> NDArray[np.bool_]:
+        """Whether some region of each frame holds the true state; truth (T, n)."""
+        truth = np.asarray(truth, dtype=float)
+        return np.array(
+            [
+                any(setmember.region_contains_point(self.problem, r, x) for r in regs)
+                for regs, x in zip(self.regions, truth, strict=True)
+            ]
+        )
+
+    def to_json(self) -> dict:
+        """Per frame, every region with its centre and its lower/upper bound per name."""
+        names = self.names
+        G = self.problem.guide_matrix
+        frames = []
+        for f, regs in zip(self.frames, self.regions, strict=True):
+            out = []
+            for r in regs:
+                c = G @ r.center
+                out.append(
+                    {
+                        "center": dict(zip(names, map(float, c), strict=True)),
+                        "lower": dict(zip(names, map(float, r.lower), strict=True)),
+                        "upper": dict(zip(names, map(float, r.upper), strict=True)),
+                    }
+                )
+            frames.append({"frame": int(f), "regions": out})
+        return {"method": "ellipsoid", "names": list(names), "frames": frames}
+
+
+@dataclass(frozen=True)
+class EKFTrack:
+    """Hypotheses per frame of an EKF run."""
+
+    problem: ekf.EKFProblem
+    frames: NDArray[np.int64]
+    hypotheses: list[list[ekf.Hypothesis]]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.problem.layout.names
+
+    def best(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Mean and standard deviation of the best hypothesis per frame, (T, n) each."""
+        mean = np.array([h[0].gaussian.mean for h in self.hypotheses])
+        std = np.array(
+            [np.sqrt(np.maximum(np.diag(h[0].gaussian.cov), 0)) for h in self.hypotheses]
+        )
+        return mean, std
+
+    def counts(self) -> NDArray[np.int64]:
+        return np.array([len(h) for h in self.hypotheses])
+
+    def held(self, truth: ArrayLike, forms: ArrayLike, k: float = 2.0) -> NDArray[np.bool_]:
+        """Whether some hypothesis has every linear form of the truth within ``k`` σ, per frame.
+
+        ``forms`` (m, n): rows ``a`` of the quantities ``a^T x`` checked (e.g. a unit row
+        for one parameter, a row of ones over θ_1..θ_i for the cumulative angle θ*_i).
+        """
+        truth = np.asarray(truth, dtype=float)
+        A = np.atleast_2d(np.asarray(forms, dtype=float))
+        out = []
+        for hyps, x in zip(self.hypotheses, truth, strict=True):
+            ok = False
+            for h in hyps:
+                sd = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", A, h.gaussian.cov, A), 0))
+                if np.all(np.abs(A @ (h.gaussian.mean - x)) <= k * sd):
+                    ok = True
+                    break
+            out.append(ok)
+        return np.array(out)
+
+    def to_json(self) -> dict:
+        names = self.names
+        frames = []
+        for f, hyps in zip(self.frames, self.hypotheses, strict=True):
+            frames.append(
+                {
+                    "frame": int(f),
+                    "hypotheses": [
+                        {
+                            "mean": dict(zip(names, map(float, h.gaussian.mean), strict=True)),
+                            "std": dict(
+                                zip(
+                                    names,
+                                    map(float, np.sqrt(np.maximum(np.diag(h.gaussian.cov), 0))),
+                                    strict=True,
+                                )
+                            ),
+                            "log_score": float(h.log_score),
+                            "mirrored_links": list(h.mirrored),
+                        }
+                        for h in hyps
+                    ],
+                }
+            )
+        return {"method": "ekf", "names": list(names), "frames": frames}
+
+
+def _frame_numbers(points: NDArray[np.float64], frames: ArrayLike | None) -> NDArray[np.int64]:
+    if frames is None:
+        return np.arange(points.shape[0])
+    frames = np.asarray(frames, dtype=np.int64)
+    if frames.shape[0] != points.shape[0] or np.any(np.diff(frames) <= 0):
+        raise ValueError("frames must be strictly increasing, one per observation row")
+    return frames
+
+
+def run_setmember(
+    problem: ChainProblem,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    points: ArrayLike,
+    *,
+    frames: ArrayLike | None = None,
+    config: SetMemberConfig | None = None,
+    orientation: ArrayLike | None = None,
+    progress: bool = False,
+) -> SetMemberTrack:
+    """Guided-ellipsoid estimation over a sequence.
+
+    Parameters
+    ----------
+    problem : ChainProblem
+    lower, upper : (n,) arrays
+        Initial interval of each state variable.
+    points : (T, links+1, d) array
+        Observed image points per frame, NaN where unobserved.
+    frames : (T,) int array, optional
+        Frame numbers (gaps are predicted through without observation).
+    """
+    config = config or SetMemberConfig()
+    points = np.asarray(points, dtype=float)
+    frames = _frame_numbers(points, frames)
+    region = setmember.initial_region(problem, lower, upper, orientation, config)
+    regions = setmember.update_regions(problem, region, points[0], config) or [region]
+    out = [regions]
+    for t in tqdm(range(1, len(frames)), disable=not progress, desc="ellipsoid", unit="frame"):
+        for _ in range(int(frames[t] - frames[t - 1]) - 1):
+            regions = setmember.step(problem, regions, None, config)
+        regions = setmember.step(problem, regions, points[t], config)
+        out.append(regions)
+    return SetMemberTrack(problem, frames, out)
+
+
+def run_ekf(
+    problem: ekf.EKFProblem,
+    mean: ArrayLike,
+    std: ArrayLike,
+    points: ArrayLike,
+    *,
+    frames: ArrayLike | None = None,
+    config: ekf.EKFConfig | None = None,
+    orientation: ArrayLike | None = None,
+    progress: bool = False,
+) -> EKFTrack:
+    """EKF (with truncation and mirrored hypotheses) over a sequence.
+
+    ``mean`` and ``std`` (n,) give the initial Gaussian over the state with velocities.
+    """
+    config = config or ekf.EKFConfig()
+    points = np.asarray(points, dtype=float)
+    frames = _frame_numbers(points, frames)
+    hyp = ekf.initial_hypothesis(mean, std, orientation)
+    hyps = [hyp]
+    # the first frame: update without prediction (a prediction with zero velocity is the identity
+    # on the angles; its process noise is negligible next to the initial spread)
+    hyps = ekf.step(problem, hyps, points[0], config)
+    out = [hyps]
+    for t in tqdm(range(1, len(frames)), disable=not progress, desc="ekf", unit="frame"):
+        for _ in range(int(frames[t] - frames[t - 1]) - 1):
+            hyps = ekf.step(problem, hyps, None, config)
+        hyps = ekf.step(problem, hyps, points[t], config)
+        out.append(hyps)
+    return EKFTrack(problem, frames, out)

@@ -1,0 +1,144 @@
+"""Figures (Matplotlib, Agg backend). The core modules never import this one."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from .output import atomic_path  # noqa: E402
+
+__all__ = ["plot_ranges", "plot_gaussian_track", "plot_counts"]
+
+
+def _label(name: str) -> str:
+    if name.startswith("theta_star"):
+        return rf"$\theta^*_{{{name[10:]}}}$ [rad]"
+    if name.startswith("theta"):
+        return rf"$\theta_{{{name[5:]}}}$ [rad]"
+    if name.startswith("r") and name[1:].isdigit():
+        return rf"$r_{{{name[1:]}}}$ [px]"
+    return name
+
+
+def _save(fig, path: str | os.PathLike[str]) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def plot_ranges(
+    path: str | os.PathLike[str],
+    frames: NDArray,
+    names: Sequence[str],
+    lower: NDArray,
+    upper: NDArray,
+    truth: NDArray | None = None,
+    *,
+    per_region: Sequence[Sequence[tuple[NDArray, NDArray]]] | None = None,
+    title: str = "",
+) -> None:
+    """Bounds over time of the named quantities (like thesis fig. 5.12-5.17).
+
+    ``lower``/``upper`` (T, len(names)): the union of the regions; ``truth``
+    (T, len(names)) drawn as a line; ``per_region[t]`` the (lower, upper) of
+    each region when there are several, drawn as thin segments.
+    """
+    k = len(names)
+    cols = 2 if k > 1 else 1
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 2.6 * rows), squeeze=False)
+    for j, name in enumerate(names):
+        ax = axes[j % rows, j // rows] if cols > 1 else axes[j, 0]
+        ax.fill_between(
+            frames,
+            lower[:, j],
+            upper[:, j],
+            step="mid",
+            color="tab:blue",
+            alpha=0.25,
+            lw=0,
+            label="range",
+        )
+        if per_region is not None:
+            for t, regs in zip(frames, per_region, strict=True):
+                if len(regs) > 1:
+                    for lo, hi in regs:
+                        ax.plot([t, t], [lo[j], hi[j]], color="tab:orange", lw=0.6)
+        if truth is not None:
+            ax.plot(frames, truth[:, j], color="k", lw=1.0, label="truth")
+        ax.set_ylabel(_label(name))
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("frame")
+    for j in range(k, rows * cols):
+        axes[j % rows, j // rows].set_visible(False)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_gaussian_track(
+    path: str | os.PathLike[str],
+    frames: NDArray,
+    names: Sequence[str],
+    mean: NDArray,
+    std: NDArray,
+    truth: NDArray | None = None,
+    *,
+    title: str = "",
+) -> None:
+    """Mean ± 2σ over time (like thesis fig. 4.5, 4.11-4.14)."""
+    k = len(names)
+    fig, axes = plt.subplots(k, 1, figsize=(7, 2.3 * k), squeeze=False, sharex=True)
+    for j, name in enumerate(names):
+        ax = axes[j, 0]
+        ax.errorbar(
+            frames,
+            mean[:, j],
+            yerr=2 * std[:, j],
+            fmt=".",
+            ms=3,
+            lw=0.7,
+            color="tab:red",
+            label="mean ± 2σ",
+        )
+        if truth is not None:
+            ax.plot(frames, truth[:, j], "k--", lw=1.0, label="truth")
+        ax.set_ylabel(_label(name))
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("frame")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_counts(
+    path: str | os.PathLike[str],
+    frames: NDArray,
+    counts: NDArray,
+    *,
+    label: str = "regions",
+    title: str = "",
+) -> None:
+    """Number of regions (or hypotheses) per frame."""
+    fig, ax = plt.subplots(figsize=(7, 2.2))
+    ax.step(frames, counts, where="mid")
+    ax.set_xlabel("frame")
+    ax.set_ylabel(label)
+    ax.set_ylim(0, max(2, int(np.max(counts))) + 0.5)
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    _save(fig, path)

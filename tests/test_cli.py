@@ -1,0 +1,340 @@
+"""End-to-end tests of the command line (artipose.cli.main) on the chain3 example."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import artipose
+from artipose.cli import main
+from artipose.experiments import EXPERIMENTS
+
+ROOT = Path(__file__).resolve().parents[1]
+CHAIN3 = ROOT / "examples" / "chain3"
+PNG = b"\x89PNG\r\n\x1a\n"
+FRAMES = 30  # the first frames of the example, to keep the runs short
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory) -> tuple[Path, Path]:
+    """The chain3 model and its first FRAMES frames of observations."""
+    d = tmp_path_factory.mktemp("chain3")
+    lines = (CHAIN3 / "observations.csv").read_text().splitlines()
+    kept = [s for s in lines if not s[:1].isdigit() or int(s.split(",")[0]) < FRAMES]
+    (d / "observations.csv").write_text("\n".join(kept) + "\n")
+    return CHAIN3 / "model.toml", d / "observations.csv"
+
+
+def truth(frame: int) -> dict[str, float]:
+    with open(CHAIN3 / "truth.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            if int(row["frame"]) == frame:
+                return {k: float(v) for k, v in row.items() if k != "frame"}
+    raise KeyError(frame)
+
+
+def refine(model, observations, out, *extra) -> int:
+    return main(["refine", str(model), str(observations), "--out", str(out), *extra])
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("artipose: error: "), err
+    return lines[0]
+
+
+# ------------------------------------------------------------------------------ refine
+
+
+def test_refine_ellipsoid(short, tmp_path, capsys):
+    model, obs = short
+    out = tmp_path / "out" / "ellipsoid"  # parents are created
+    assert refine(model, obs, out, "--method", "ellipsoid", "--quiet") == 0
+    assert capsys.readouterr().out == ""  # --quiet: no summary
+
+    est = json.loads((out / "estimate.json").read_text())
+    assert est["method"] == "ellipsoid"
+    assert est["model"] == str(model) and est["observations"] == str(obs)
+    names = est["names"]
+    expected = {"theta1", "theta2", "theta3", "r1", "r2", "r3", "theta_star2", "theta_star3"}
+    assert set(names) == expected
+    frames = [f["frame"] for f in est["frames"]]
+    assert frames == list(range(FRAMES))  # the example hides joints, not whole early frames
+    for frame in est["frames"]:
+        assert frame["regions"]
+        for region in frame["regions"]:
+            assert set(region) >= {"center", "lower", "upper"}
+            for key in ("center", "lower", "upper"):
+                assert set(region[key]) == set(names)
+            for s in names:
+                assert region["lower"][s] <= region["center"][s] + 1e-9
+                assert region["center"][s] <= region["upper"][s] + 1e-9
+
+    # the final ranges contain the true lengths (and some region holds all of them)
+    true = truth(frames[-1])
+    final = est["frames"][-1]["regions"]
+    for s in ("r1", "r2", "r3"):
+        assert min(r["lower"][s] for r in final) <= true[s] <= max(r["upper"][s] for r in final)
+    assert any(
+        all(r["lower"][s] - 1e-9 <= true[s] <= r["upper"][s] + 1e-9 for s in ("r1", "r2", "r3"))
+        for r in final
+    )
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["method"] == "ellipsoid"
+    assert summary["frames"] == FRAMES
+    assert summary["seconds_per_frame"] > 0
+    assert set(summary["final_bounds"]) == set(names)
+    for s in ("r1", "r2", "r3"):
+        lo, hi = summary["final_bounds"][s]
+        assert lo <= true[s] <= hi
+
+    assert (out / "ranges.png").read_bytes()[:8] == PNG
+    assert (out / "regions.png").exists() == (summary["max_regions"] > 1)
+    if summary["max_regions"] > 1:
+        assert (out / "regions.png").read_bytes()[:8] == PNG
+
+
+def test_refine_ekf(short, tmp_path, capsys):
+    model, obs = short
+    out = tmp_path / "ekf"
+    assert refine(model, obs, out, "--method", "ekf", "--beam", "3") == 0
+    captured = capsys.readouterr()
+    assert "wrote" in captured.out and "ekf.png" in captured.out
+    assert "ekf" in captured.err  # the progress bar goes to stderr
+
+    est = json.loads((out / "estimate.json").read_text())
+    assert est["method"] == "ekf"
+    names = est["names"]
+    assert names == ["theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3",
+                     "r1", "r2", "r3"]
+    assert len(est["frames"]) == FRAMES
+    for frame in est["frames"]:
+        assert 1 <= len(frame["hypotheses"]) <= 3
+        for hyp in frame["hypotheses"]:
+            assert set(hyp["mean"]) == set(names) and set(hyp["std"]) == set(names)
+            assert all(v >= 0 for v in hyp["std"].values())
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == FRAMES and summary["seconds_per_frame"] > 0
+    assert set(summary["final_mean"]) >= set(names) | {"theta_star2", "theta_star3"}
+    assert set(summary["final_std"]) == set(summary["final_mean"])
+    assert (out / "ekf.png").read_bytes()[:8] == PNG
+    assert (out / "hypotheses.png").exists() == (summary["max_hypotheses"] > 1)
+
+
+def test_refine_gaps_and_criterion(tmp_path, capsys):
+    """A frame with no row at all is predicted through; --criterion det is accepted."""
+    lines = (CHAIN3 / "observations.csv").read_text().splitlines()
+    kept = [s for s in lines if not s[:1].isdigit() or int(s.split(",")[0]) in (0, 1, 2, 5, 6)]
+    obs = tmp_path / "gaps.csv"
+    obs.write_text("\n".join(kept) + "\n")
+    out = tmp_path / "out"
+    assert refine(CHAIN3 / "model.toml", obs, out, "--method", "ellipsoid", "--criterion", "det",
+                  "--quiet") == 0
+    est = json.loads((out / "estimate.json").read_text())
+    assert [f["frame"] for f in est["frames"]] == [0, 1, 2, 5, 6]
+    assert est["config"]["criterion"] == "det"
+
+
+@pytest.mark.parametrize("method", ["ellipsoid", "ekf"])
+def test_refine_arm3d(tmp_path, method):
+    """The 3d example (free root, orientation estimated), its first frames, both methods."""
+    arm3d = ROOT / "examples" / "arm3d"
+    lines = (arm3d / "observations.csv").read_text().splitlines()
+    kept = [s for s in lines if not s[:1].isdigit() or int(s.split(",")[0]) < 8]
+    obs = tmp_path / "observations.csv"
+    obs.write_text("\n".join(kept) + "\n")
+    out = tmp_path / "out"
+    assert refine(arm3d / "model.toml", obs, out, "--method", method, "--quiet") == 0
+    est = json.loads((out / "estimate.json").read_text())
+    assert {"u0", "v0", "omega_x", "omega_y", "omega_z", "r1", "r2"} <= set(est["names"])
+    key = "regions" if method == "ellipsoid" else "hypotheses"
+    last = est["frames"][-1]
+    assert len(est["frames"]) == 8
+    for item in last[key]:
+        assert len(item["orientation"]) == 4
+    if method == "ellipsoid":
+        with open(arm3d / "truth.csv", newline="") as fh:
+            true = {k: float(v) for k, v in list(csv.DictReader(fh))[7].items()}
+        assert any(
+            all(r["lower"][s] - 1e-9 <= true[s] <= r["upper"][s] + 1e-9
+                for s in ("u0", "v0", "r1", "r2"))
+            for r in last["regions"]
+        )
+    assert (out / ("ranges.png" if method == "ellipsoid" else "ekf.png")).exists()
+
+
+# ------------------------------------------------------------------------------ bad input
+
+MODEL_TEXT = (CHAIN3 / "model.toml").read_text()
+
+
+def bad_model(tmp_path, old: str, new: str) -> Path:
+    assert old in MODEL_TEXT
+    path = tmp_path / "model.toml"
+    path.write_text(MODEL_TEXT.replace(old, new, 1))
+    return path
+
+
+def bad_csv(tmp_path, row: str) -> tuple[Path, int]:
+    """The example's observations with ``row`` inserted after the header; its line number."""
+    lines = (CHAIN3 / "observations.csv").read_text().splitlines()
+    at = lines.index("frame,joint,u") + 1
+    lines.insert(at, row)
+    path = tmp_path / "observations.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path, at + 1
+
+
+def check_refused(capsys, argv_paths, out: Path, must: list[str]) -> str:
+    model, obs = argv_paths
+    code = refine(model, obs, out, "--method", "ellipsoid", "--quiet")
+    assert code == 2
+    line = one_line_error(capsys)
+    for text in must:
+        assert text in line, line
+    assert not out.exists()
+    return line
+
+
+def test_missing_model(tmp_path, capsys):
+    missing = tmp_path / "nope.toml"
+    check_refused(capsys, (missing, CHAIN3 / "observations.csv"), tmp_path / "out",
+                  [str(missing), "no such file"])
+
+
+def test_missing_observations(tmp_path, capsys):
+    missing = tmp_path / "nope.csv"
+    check_refused(capsys, (CHAIN3 / "model.toml", missing), tmp_path / "out",
+                  [str(missing), "no such file"])
+
+
+def test_malformed_toml(tmp_path, capsys):
+    model = bad_model(tmp_path, "[chain]\n", "[chain\n")
+    line = check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out",
+                         [str(model), "invalid TOML"])
+    assert re.search(re.escape(str(model)) + r":\d+:", line)
+
+
+def test_unknown_parameter_in_rule(tmp_path, capsys):
+    model = bad_model(tmp_path, '"60 <= r1 <= 80"', '"60 <= r9 <= 80"')
+    check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out",
+                  [str(model), "r9"])
+
+
+def test_empty_initial_region(tmp_path, capsys):
+    model = bad_model(tmp_path, '"60 <= r1 <= 80"', '"85 <= r1 <= 90"')
+    check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out",
+                  [str(model), "empty initial region"])
+
+
+def test_model_checked_before_observations(tmp_path, capsys):
+    """A bad model is reported even when the observations are missing too."""
+    model = bad_model(tmp_path, '"60 <= r1 <= 80"', '"85 <= r1 <= 90"')
+    line = check_refused(capsys, (model, tmp_path / "nope.csv"), tmp_path / "out", [str(model)])
+    assert "nope.csv" not in line
+
+
+@pytest.mark.parametrize(
+    ("row", "text"),
+    [("0,7,12.5", "joint 7 out of range 0..3"), ("0,-1,12.5", "out of range"),
+     ("0,1,abc", "u is not a number")],
+)
+def test_bad_csv_row(tmp_path, capsys, row, text):
+    obs, line_number = bad_csv(tmp_path, row)
+    check_refused(capsys, (CHAIN3 / "model.toml", obs), tmp_path / "out",
+                  [f"{obs}:{line_number}:", text])
+
+
+def test_out_is_a_file(short, tmp_path, capsys):
+    model, obs = short
+    out = tmp_path / "file"
+    out.write_text("x")
+    assert refine(model, obs, out, "--method", "ekf", "--quiet") == 2
+    assert "not a directory" in one_line_error(capsys)
+    assert out.read_text() == "x"
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--method", "kalman"], [], ["--method", "ellipsoid", "--beam", "2"],
+     ["--method", "ekf", "--criterion", "det"], ["--method", "ekf", "--beam", "0"]],
+)
+def test_bad_arguments(short, tmp_path, capsys, extra):
+    model, obs = short
+    out = tmp_path / "out"
+    assert refine(model, obs, out, *extra) == 2
+    one_line_error(capsys)
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------------------ experiment
+
+
+def test_experiment_list(capsys):
+    assert main(["experiment", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [s.split()[0] for s in lines] == list(EXPERIMENTS)
+    for s, exp in zip(lines, EXPERIMENTS.values(), strict=True):
+        assert exp.summary in s
+
+
+def test_experiment_unknown(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["experiment", "no-such-thing", "--out", str(out)]) == 2
+    line = one_line_error(capsys)
+    assert "no-such-thing" in line
+    for name in EXPERIMENTS:
+        assert name in line
+    assert not out.exists()
+
+
+def test_experiment_needs_name_or_out(tmp_path, capsys):
+    assert main(["experiment"]) == 2
+    one_line_error(capsys)
+    assert main(["experiment", "static"]) == 2
+    assert "--out" in one_line_error(capsys)
+
+
+def test_experiment_static(tmp_path, capsys):
+    out = tmp_path / "static"
+    assert main(["experiment", "static", "--out", str(out), "--seed", "3"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["experiment"] == "static" and metrics["seed"] == 3
+    text = capsys.readouterr().out
+    assert "static" in text and "metrics.json" in text
+    assert "ellipsoid_containment" in text
+    assert list(out.glob("*.png"))
+
+
+# ------------------------------------------------------------------------------ the program
+
+
+def test_version(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"artipose {artipose.__version__}"
+
+
+def test_no_command(capsys):
+    assert main([]) == 2
+    one_line_error(capsys)
+
+
+def test_python_m_artipose():
+    env = dict(os.environ)
+    src = str(ROOT / "src")
+    env["PYTHONPATH"] = src + os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else src
+    res = subprocess.run([sys.executable, "-m", "artipose", "--version"], capture_output=True,
+                         text=True, env=env, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == f"artipose {artipose.__version__}"
