@@ -60,6 +60,7 @@ TABLE_51_RULES = (
 )
 OBSERVATION_BOUND = 3.0  # px, table 5.1
 ANGLE_CHANGE = 0.1  # rad per frame, the bound the ellipsoid method assumes
+ELLIPSOID_FRAMES = 800  # frames of varied motion (table 5.1 and the two sizes)
 EKF_OBSERVATION_VAR = 5.0  # px², table 4.1
 
 
@@ -317,14 +318,21 @@ def run_static(seed: int, out: Path | None) -> dict:
 
 
 # --------------------------------------------------------------------------- ellipsoid (ch. 5)
-def _varied_motion(rng, frames: int, rules=TABLE_51_RULES, theta1=(-1.2, 2.4)) -> NDArray:
-    """Varied motion within the table-5.1 constraints: joints at and between their limits,
-    links passing parallel to the image, near-static holds."""
+def _varied_motion(rng, frames: int, rules=TABLE_51_RULES, theta1=(-1.6, 2.6)) -> NDArray:
+    """Varied motion within the table-5.1 constraints (θ1 is unconstrained there).
+
+    First 40 frames at rest with every link nearly parallel to the image (the
+    lengths show in the image); then key poses, nearly all at vertices of the
+    constraint set (joints at their limits and at the limit of |θ2 - θ3|), each
+    held 20-40 frames, joined at up to 0.099 rad per frame; links pass parallel
+    to the image on the way.
+    """
     phi, b = _angle_rows(rules)
     ranges = [list(theta1), [0.0, PI / 2], [0.0, PI / 2]]
-    start = np.array([0.4, 0.5, 0.6]) + rng.uniform(-0.1, 0.1, 3)
-    return keyframe_motion(frames, ranges, phi, b, max_step=0.099, limit_prob=0.7, hold=(3, 15),
-                           start=start, rng=rng)
+    rest = np.array([0.05, 0.03, 0.03])
+    moving = keyframe_motion(frames - 40, ranges, phi, b, max_step=0.099, limit_prob=0.95,
+                             hold=(20, 40), start=rest, rng=rng)
+    return np.vstack([np.tile(rest, (40, 1)), moving])
 
 
 def run_ellipsoid(seed: int, out: Path | None) -> dict:
@@ -332,7 +340,7 @@ def run_ellipsoid(seed: int, out: Path | None) -> dict:
     rng = np.random.default_rng(seed)
     model = _model()
     r = np.array([70.0, 60.0, 50.0])
-    theta = _varied_motion(rng, 300)
+    theta = _varied_motion(rng, ELLIPSOID_FRAMES)
     seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
@@ -376,7 +384,7 @@ def run_sizes(seed: int, out: Path | None) -> dict:
     initial ranges, converge to their own lengths."""
     rng = np.random.default_rng(seed)
     model = _model()
-    theta = _varied_motion(rng, 300)
+    theta = _varied_motion(rng, ELLIPSOID_FRAMES)
     problem = ellipsoid_problem()
     lay = problem.layout
     lo = np.zeros(lay.size)

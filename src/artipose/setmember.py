@@ -96,6 +96,10 @@ class SetMemberConfig:
     scaled : bool
         Measure the trace (fusion and prediction) in units of the current guide
         widths, so that px and rad weigh alike; False: raw units.
+    merge_ratio : float
+        Two regions whose hull is at most this many times wider than the wider
+        of them along every guide are merged into the hull (they have become
+        the same region again, sec. 5.6).
     max_regions : int
         Upper bound on the number of regions; beyond it the two most
         overlapping regions are merged into one that contains both.
@@ -111,6 +115,7 @@ class SetMemberConfig:
     passes: int = 2
     split: bool = True
     max_regions: int = 8
+    merge_ratio: float = 1.25
     scaled: bool = True
 
 
@@ -960,7 +965,15 @@ def _hull(st: _Static, a: Region, b: Region) -> Region:
     upper = np.maximum(a.upper, b.upper)
     xlo, xhi = lower[: st.n], upper[: st.n]
     half = np.maximum(0.5 * (xhi - xlo), 1e-9)
-    return Region(0.5 * (xlo + xhi), np.diag(st.n * half * half), lower, upper, a.orientation)
+    joints = None
+    if a.joints is not None and b.joints is not None:
+        joints = np.stack(
+            [np.minimum(a.joints[..., 0], b.joints[..., 0]), np.maximum(a.joints[..., 1], b.joints[..., 1])],
+            axis=-1,
+        )
+    return Region(
+        0.5 * (xlo + xhi), np.diag(st.n * half * half), lower, upper, a.orientation, joints
+    )
 
 
 def _dedupe(regions: list[Region]) -> list[Region]:
@@ -977,20 +990,35 @@ def _dedupe(regions: list[Region]) -> list[Region]:
     return keep
 
 
+def _pair_cost(a: Region, b: Region) -> tuple[float, float]:
+    """How much wider the hull of two regions is than the wider of them: (log-volume, max ratio)."""
+    hull_w = np.maximum(a.upper, b.upper) - np.minimum(a.lower, b.lower)
+    own = np.maximum(np.maximum(a.guide_width(), b.guide_width()), 1e-12)
+    ratio = np.maximum(hull_w, 1e-12) / own
+    return float(np.sum(np.log(ratio))), float(np.max(ratio))
+
+
 def _cap(problem, st, regions: list[Region], config: SetMemberConfig) -> list[Region]:
+    """The merge rules of sec. 5.6 on a list of regions.
+
+    A region contained in another is dropped; two regions that have become
+    the same region again (their hull is at most ``merge_ratio`` times wider
+    than the wider of them along every guide) are replaced by their hull;
+    beyond ``max_regions`` the pair with the smallest hull is merged. Every
+    step keeps the union, so the result contains everything the input did.
+    """
     regions = _dedupe(regions) if len(regions) > 1 else regions
-    while len(regions) > config.max_regions:
-        # merge the pair whose guide boxes overlap most (relative volume of the hull)
-        best, pair = math.inf, (0, 1)
+    while len(regions) > 1:
+        best, pair = math.inf, None
         for i in range(len(regions)):
             for j in range(i + 1, len(regions)):
-                hull_w = np.maximum(regions[i].upper, regions[j].upper) - np.minimum(
-                    regions[i].lower, regions[j].lower
-                )
-                own = np.maximum(regions[i].guide_width(), regions[j].guide_width())
-                cost = float(np.sum(np.log(np.maximum(hull_w, 1e-12) / np.maximum(own, 1e-12))))
-                if cost < best:
+                cost, ratio = _pair_cost(regions[i], regions[j])
+                if (ratio <= config.merge_ratio or len(regions) > config.max_regions) and (
+                    cost < best
+                ):
                     best, pair = cost, (i, j)
+        if pair is None:
+            break
         i, j = pair
         merged = _hull(st, regions[i], regions[j])
         merged = _fuse_guides(st, merged, config) or merged
