@@ -121,11 +121,37 @@ def min_trace_lambda(G: float, mu: float, gamma: float, eps: float, c: float) ->
     b2 = (G * mu * (3.0 * c2 - e2) - gamma * (2.0 * (c2 - e2) + G)) / den
     b3 = (mu * (c2 - e2) - gamma) / den
 
-    def cubic(lam: float) -> float:
-        return ((lam + b1) * lam + b2) * lam + b3
-
     hi = 1.0 + max(abs(b1), abs(b2), abs(b3))  # Cauchy bound of the roots
-    return brentq(cubic, 0.0, hi, xtol=1e-14 * hi, rtol=1e-12)
+    return _positive_root(b1, b2, b3, hi)
+
+
+def _positive_root(b1: float, b2: float, b3: float, hi: float) -> float:
+    """The root in ``(0, hi)`` of ``λ³ + b1 λ² + b2 λ + b3`` (negative at 0, positive at ``hi``).
+
+    Newton's method safeguarded by bisection (the bracket always holds the
+    root); falls back to Brent's method if it has not converged.
+    """
+    lo = 0.0
+    lam = 0.5 * hi
+    for _ in range(100):
+        f = ((lam + b1) * lam + b2) * lam + b3
+        if f > 0.0:
+            hi = lam
+        else:
+            lo = lam
+        df = (3.0 * lam + 2.0 * b1) * lam + b2
+        step = f / df if df > 0.0 else math.inf
+        new = lam - step
+        if not (lo < new < hi):
+            new = 0.5 * (lo + hi)
+        if abs(new - lam) <= 1e-13 * max(new, 1e-300) or hi - lo <= 1e-13 * hi:
+            return new
+        lam = new
+
+    def cubic(x: float) -> float:
+        return ((x + b1) * x + b2) * x + b3
+
+    return brentq(cubic, lo, hi, xtol=1e-14 * hi, rtol=1e-12)
 
 
 def min_det_lambda(G: float, eps: float, c: float, n: int) -> float:

@@ -62,6 +62,6 @@ def propagate(
         nhi = np.minimum(hi, new_hi)
         change = max(float(np.max(nlo - lo)), float(np.max(hi - nhi)))
         lo, hi = nlo, nhi
-        if np.any(lo > hi + tol) or change <= tol:
+        if change <= tol or np.any(lo > hi + tol):
             break
     return Box(lo, hi)

@@ -100,6 +100,10 @@ class SetMemberConfig:
         Two regions whose hull is at most this many times wider than the wider
         of them along every guide are merged into the hull (they have become
         the same region again, sec. 5.6).
+    min_cut : float
+        A constraint or guide slab is fused into the ellipsoid only when it cuts
+        at least this fraction of the ellipsoid's half-width along its normal
+        (skipping a fusion only keeps a larger, still valid, ellipsoid).
     max_regions : int
         Upper bound on the number of regions; beyond it the two most
         overlapping regions are merged into one that contains both.
@@ -110,13 +114,14 @@ class SetMemberConfig:
     compensate: bool = True
     samples: int = 40
     samples_3d: int = 7
-    refine_levels: int = 2
-    linearise_iterations: int = 4
+    refine_levels: int = 1
+    linearise_iterations: int = 3
     passes: int = 2
     split: bool = True
+    min_cut: float = 0.05
     max_regions: int = 8
     merge_ratio: float = 1.25
-    scaled: bool = True
+    scaled: bool = False
 
 
 @dataclass(frozen=True)
@@ -339,8 +344,8 @@ def _fuse_interval(
     hi = min(hi, mc + s)
     if lo > hi:
         return None
-    if lo <= mc - s + 1e-12 * s and hi >= mc + s - 1e-12 * s:
-        return region
+    if lo <= mc - s + config.min_cut * s and hi >= mc + s - config.min_cut * s:
+        return region  # cuts less than min_cut of the half-width: not worth a fusion
     return _fuse(region, m, 0.5 * (lo + hi), 0.5 * (hi - lo), config)
 
 
@@ -502,10 +507,10 @@ def _sample_mode(
     Saa = S[:a, :a]
     Sar = S[:a, a]
     Srr = S[a, a]
-    Saa_inv = np.linalg.inv(Saa)
+    Saa_inv = np.array([[1.0 / Saa[0, 0]]]) if a == 1 else np.linalg.inv(Saa)
     w = Saa_inv @ Sar
     r_cond_var = max(Srr - float(Sar @ w), 0.0)
-    half = np.sqrt(np.diag(Saa))
+    half = np.sqrt(Saa.diagonal())
     lo = np.maximum(glo[:a], cT[:a] - half)
     hi = np.minimum(ghi[:a], cT[:a] + half)
     if np.any(lo > hi):
@@ -518,12 +523,17 @@ def _sample_mode(
             npts = int(min(max(config.samples, np.ceil((hi[0] - lo[0]) / step_min) + 1), 4000))
         else:
             npts = config.samples_3d
-        axes = [np.linspace(lo[j], hi[j], npts) for j in range(a)]
         spacing = (hi - lo) / (npts - 1)
-        mesh = np.meshgrid(*axes, indexing="ij")
-        alpha = np.stack([m.ravel() for m in mesh], axis=-1)  # (N, a)
-        d = alpha - cT[:a]
-        q = np.einsum("ni,ij,nj->n", d, Saa_inv, d)
+        if a == 1:
+            alpha = (lo[0] + spacing[0] * np.arange(npts))[:, None]
+            d = alpha - cT[:a]
+            q = d[:, 0] * d[:, 0] * Saa_inv[0, 0]
+        else:
+            axes = [np.linspace(lo[j], hi[j], npts) for j in range(a)]
+            mesh = np.meshgrid(*axes, indexing="ij")
+            alpha = np.stack([m.ravel() for m in mesh], axis=-1)  # (N, a)
+            d = alpha - cT[:a]
+            q = np.einsum("ni,ij,nj->n", d, Saa_inv, d)
         inside = q <= 1.0
         rc = cT[a] + d @ w
         rh = np.sqrt(np.maximum(r_cond_var * (1.0 - q), 0.0))
@@ -542,18 +552,26 @@ def _sample_mode(
         feasible = inside & band_ok & (r_lo <= r_hi)
         if not feasible.any():
             break
-        shape_grid = (npts,) * a
-        mask = feasible.reshape(shape_grid)
-        labels, count = ndimage.label(mask, structure=np.ones((3,) * a))
         idx = np.flatnonzero(feasible)
+        if a == 1:
+            # connected runs of the 1-D grid
+            labels = np.cumsum(np.concatenate([[1], (np.diff(idx) > 1).astype(np.intp)]))
+            count = int(labels[-1])
+            grid_index = idx[:, None]
+        else:
+            shape_grid = (npts,) * a
+            mask = feasible.reshape(shape_grid)
+            lab, count = ndimage.label(mask, structure=np.ones((3,) * a))
+            labels = lab.ravel()[idx]
+            grid_index = np.stack(np.unravel_index(idx, shape_grid), axis=-1)
         result = _ModeSamples(
             alpha=alpha[idx],
             r_lo=r_lo[idx],
             r_hi=r_hi[idx],
-            labels=labels.ravel()[idx],
+            labels=labels,
             n_components=int(count),
             spacing=spacing,
-            grid_index=np.stack(np.unravel_index(idx, shape_grid), axis=-1),
+            grid_index=grid_index,
         )
         # refine: the hull of the feasible samples, one spacing wider
         flo = alpha[idx].min(axis=0) - spacing
@@ -563,6 +581,34 @@ def _sample_mode(
             break  # no narrowing possible
         lo, hi = nlo, nhi
     return result
+
+
+def _envelope_1d(v: NDArray[np.float64], idx: NDArray[np.intp]):
+    """:func:`_envelope` on a 1-D grid for every row of ``v`` (m, N); ``idx`` ascending (N,)."""
+    n = v.shape[-1]
+    if n == 1:
+        return v[..., 0].copy(), v[..., 0].copy()
+    adjacent = np.diff(idx) == 1
+    d = np.where(adjacent, np.abs(np.diff(v, axis=-1)), 0.0)
+    slack = np.empty(v.shape)
+    slack[..., 0] = d[..., 0]
+    slack[..., -1] = d[..., -1]
+    np.maximum(d[..., :-1], d[..., 1:], out=slack[..., 1:-1])
+    interior = np.zeros(n, dtype=bool)
+    interior[1:-1] = adjacent[:-1] & adjacent[1:]
+    isolated = slack == 0.0
+    fill = np.max(slack, axis=-1, keepdims=True)
+    slack = np.where(isolated & (fill > 0), fill, slack)  # no neighbour: the largest slope seen
+    slack = np.where(interior, 0.5 * slack, slack)
+    return np.min(v - slack, axis=-1), np.max(v + slack, axis=-1)
+
+
+def _envelopes(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]):
+    """:func:`_envelope` for every row of ``values`` (m, N_sel): ``(lower (m,), upper (m,))``."""
+    if s.grid_index.shape[1] == 1:
+        return _envelope_1d(values, s.grid_index[sel, 0])
+    out = [_envelope(v, s, sel) for v in values]
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 
 def _envelope(
@@ -579,6 +625,9 @@ def _envelope(
     v = values
     gi = s.grid_index[sel]
     n, a = gi.shape
+    if a == 1:
+        lo, hi = _envelope_1d(v[None, :], gi[:, 0])
+        return float(lo[0]), float(hi[0])
     slack = np.zeros(n)
     border = np.zeros(n, dtype=bool)
     if n > 1:
@@ -641,30 +690,26 @@ def _linearisation_point(
     return eta
 
 
-def _mode_slab(
-    model: ChainModel,
-    region: Region,
-    k: int,
-    eta: NDArray[np.float64],
-    samples: _ModeSamples,
-    sel: NDArray[np.bool_],
-    y: float,
-) -> tuple[NDArray[np.float64], float, float]:
-    """Slab ``|m^T w - ρ| <= c`` over the mode vector w from the feasible samples (eq. 5.22-5.25)."""
+def _mode_linear(
+    model: ChainModel, region: Region, k: int, eta: NDArray[np.float64], y: float
+) -> tuple[NDArray[np.float64], float]:
+    """Linearisation of ``h* = r g_k(α)`` at ``eta``: the normal ``m`` (a+1,) and ``h*(eta)``."""
     a = eta.shape[0] - 1
     g0, dg0 = _mode_gradient(model, region, k, eta[:a])
-    m = np.concatenate([eta[a] * dg0, [g0]])
-    h0 = eta[a] * g0
-    al = samples.alpha[sel]
-    base = y - h0 - (al - eta[:a]) @ m[:a]  # e = base - m_r (r - r0)
-    e_lo_r = base - m[a] * (samples.r_lo[sel] - eta[a])
-    e_hi_r = base - m[a] * (samples.r_hi[sel] - eta[a])
-    e_max = _envelope(np.maximum(e_lo_r, e_hi_r), samples, sel)[1]
-    e_min = _envelope(np.minimum(e_lo_r, e_hi_r), samples, sel)[0]
-    # e = y - h0 - m^T (w - η) ∈ [e_min, e_max]  <=>  m^T w ∈ [y - h0 + m^T η - e_max, ... - e_min]
+    return np.concatenate([eta[a] * dg0, [g0]]), eta[a] * g0
+
+
+def _slab_from_errors(
+    m: NDArray[np.float64], h0: float, eta: NDArray[np.float64], y: float, e_min: float,
+    e_max: float,
+) -> tuple[float, float]:
+    """Slab ``|m^T w - ρ| <= c`` from the range of the signed errors (eq. 5.22-5.25).
+
+    ``e = y - h0 - m^T (w - η) ∈ [e_min, e_max]``  <=>
+    ``m^T w ∈ [y - h0 + m^T η - e_max, y - h0 + m^T η - e_min]``.
+    """
     base_rho = y - h0 + float(m @ eta)
-    rho = base_rho - 0.5 * (e_max + e_min)
-    return m, rho, 0.5 * (e_max - e_min)
+    return base_rho - 0.5 * (e_max + e_min), 0.5 * (e_max - e_min)
 
 
 def _split_groups(samples: _ModeSamples) -> list[NDArray[np.bool_]]:
@@ -745,20 +790,30 @@ def _apply_mode_observation(
             eta = _linearisation_point(model, region, k, cT, S, y, config.linearise_iterations)
             if not np.all(np.isfinite(eta)):
                 eta = cT
-        m, rho, c = _mode_slab(model, region, k, eta, samples, sel, y)
+        # signed errors to the linearised plane at both ends of every sample's r-interval
+        # (eq. 5.23), the r-interval itself and the link's image component, widened together
+        m, h0 = _mode_linear(model, region, k, eta, y)
+        al = samples.alpha[sel]
+        rl, rh = samples.r_lo[sel], samples.r_hi[sel]
+        base = y - h0 - (al - eta[:a]) @ m[:a]
+        e1 = base - m[a] * (rl - eta[a])
+        e2 = base - m[a] * (rh - eta[a])
+        g = _mode_value(model, region, k, al)
+        p1, p2 = g * rl, g * rh
+        stack = np.stack([np.minimum(e1, e2), np.maximum(e1, e2), rl, rh,
+                          np.minimum(p1, p2), np.maximum(p1, p2)])
+        env_lo, env_hi = _envelopes(stack, samples, sel)
+        rho, c = _slab_from_errors(m, h0, eta, y, float(env_lo[0]), float(env_hi[1]))
         r = _fuse(region, T.T @ m, rho, c, config)
         if r is None:
             continue
         # cut the guides of (ω, θ*_i, r_i) to the samples' bounding box, with margins
-        al = samples.alpha[sel]
         a_lo = al.min(axis=0) - samples.spacing
         a_hi = al.max(axis=0) + samples.spacing
-        r_lo = _envelope(samples.r_lo[sel], samples, sel)[0]
-        r_hi = _envelope(samples.r_hi[sel], samples, sel)[1]
         lower = r.lower.copy()
         upper = r.upper.copy()
-        lower[zi] = np.maximum(lower[zi], np.concatenate([a_lo, [r_lo]]))
-        upper[zi] = np.minimum(upper[zi], np.concatenate([a_hi, [r_hi]]))
+        lower[zi] = np.maximum(lower[zi], np.concatenate([a_lo, [env_lo[2]]]))
+        upper[zi] = np.minimum(upper[zi], np.concatenate([a_hi, [env_hi[3]]]))
         if np.any(lower > upper):
             continue
         r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
@@ -766,13 +821,9 @@ def _apply_mode_observation(
             continue
         if joint_root is not None and r.joints is not None:
             # the end joint: root joint + the link's image component over the feasible samples
-            g = _mode_value(model, r, k, al)
-            p1, p2 = g * samples.r_lo[sel], g * samples.r_hi[sel]
-            p_lo = _envelope(np.minimum(p1, p2), samples, sel)[0]
-            p_hi = _envelope(np.maximum(p1, p2), samples, sel)[1]
             J = r.joints.copy()
-            lo = max(joint_root[0] + p_lo, joint_obs[0], J[link, k, 0])
-            hi = min(joint_root[1] + p_hi, joint_obs[1], J[link, k, 1])
+            lo = max(joint_root[0] + env_lo[4], joint_obs[0], J[link, k, 0])
+            hi = min(joint_root[1] + env_hi[5], joint_obs[1], J[link, k, 1])
             if lo > hi:
                 continue
             J[link, k] = [lo, hi]
@@ -918,7 +969,7 @@ def update_regions(
     if region.joints is None:
         region = replace(region, joints=_initial_joints(problem, region, points))
     regions = [region]
-    for _ in range(config.passes):
+    for ip in range(config.passes):
         for item in items:
             nxt: list[Region] = []
             for reg in regions:
@@ -928,8 +979,12 @@ def update_regions(
                 return []
         nxt = []
         for reg in regions:
-            r = _fuse_constraints(problem, st, reg, config)
-            r = None if r is None else _fuse_guides(st, r, config)
+            r = reg
+            if ip == 0:
+                # the constraints as slabs once per frame; later passes cut the guides only
+                # (the ellipsoid changes, the final bounds do not: measured to 1e-8 px)
+                r = _fuse_constraints(problem, st, reg, config)
+                r = None if r is None else _fuse_guides(st, r, config)
             r = None if r is None else _tighten_guides(st, r)
             if r is not None:
                 nxt.append(r)
