@@ -361,12 +361,18 @@ def run_multi_candidate(seed: int, out: Path | None) -> dict:
     rng = np.random.default_rng(seed)
     model = _model()
     r = np.array([70.0, 60.0, 50.0])
-    # link 3 swings through the parallel pose (θ*_3 = π), then link 2 does too
-    a = np.array([1.45, 0.8, 0.35]) + rng.uniform(-0.03, 0.03, 3)
-    b = np.array([1.45, 1.1, 1.25]) + rng.uniform(-0.03, 0.03, 3)
-    c = np.array([1.0, 1.5, 1.5]) + np.array([rng.uniform(-0.05, 0.05), 0.0, 0.0])
-    theta = np.vstack([np.tile(a, (5, 1)), rotation_motion(a, b, 18), rotation_motion(b, c, 15),
-                       np.tile(c, (12, 1))])
+    # 40 frames at rest with the links nearly parallel to the image (the lengths show), then
+    # link 3 swings through the parallel pose θ*_3 = π: its mirror stays consistent with
+    # every constraint while θ2 ≈ θ3; then link 2 bends further (θ*_2 -> 2.55) and the
+    # mirror would need θ3 < 0 and |θ2 - θ3| > π/6: it is ruled out
+    jitter = rng.uniform(-0.03, 0.03, 3)
+    rest = np.array([0.05, 0.03, 0.03])
+    a = np.array([1.1, 1.0, 0.7]) + jitter
+    b = np.array([1.1, 1.0, 1.5]) + jitter * np.array([1.0, 1.0, 0.0])
+    c = np.array([1.0, 1.55, 1.5]) + jitter * np.array([1.0, 0.0, 0.0])
+    theta = np.vstack([np.tile(rest, (40, 1)), rotation_motion(rest, a, 16)[1:],
+                       rotation_motion(a, b, 15), np.tile(b, (8, 1)),
+                       rotation_motion(b, c, 10), np.tile(c, (12, 1))])
     seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq, 0.1, 20.0, rng)
     problem = ellipsoid_problem()

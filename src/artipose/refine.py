@@ -66,14 +66,19 @@ class SetMemberTrack:
         )
 
     def to_json(self) -> dict:
-        """Per frame, every region with its centre and its lower/upper bound per name."""
+        """Per frame, every region with its centre and its lower/upper bound per name.
+
+        ``center`` is the ellipsoid's centre clipped to the region's bounds.
+        """
         names = self.names
         G = self.problem.guide_matrix
         frames = []
         for f, regs in zip(self.frames, self.regions, strict=True):
             out = []
             for r in regs:
-                c = G @ r.center
+                # the ellipsoid's centre, clipped to the guides (the region is E ∩ box, and
+                # the centre of E need not lie in the box)
+                c = np.clip(G @ r.center, r.lower, r.upper)
                 out.append(
                     {
                         "center": dict(zip(names, map(float, c), strict=True)),
