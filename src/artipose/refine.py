@@ -15,6 +15,11 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm import tqdm
 
 from . import ekf, setmember
+from .geometry import (
+    quaternion_from_rotation_vector,
+    quaternion_multiply,
+    rotation_vector_from_quaternion,
+)
 from .setmember import ChainProblem, Region, SetMemberConfig
 
 __all__ = [
@@ -46,7 +51,11 @@ class SetMemberTrack:
         return self.problem.guide_names
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Union over regions of the guide bounds per frame: ``lower, upper`` of shape (T, k)."""
+        """Union over regions of the guide bounds per frame: ``lower, upper`` of shape (T, k).
+
+        In 3d the bounds of ``ω`` are relative to each region's own orientation
+        (see ``to_json``, which reports it): their union is only indicative.
+        """
         lo = np.array([np.min([r.lower for r in regs], axis=0) for regs in self.regions])
         hi = np.array([np.max([r.upper for r in regs], axis=0) for regs in self.regions])
         return lo, hi
@@ -56,14 +65,32 @@ class SetMemberTrack:
         return np.array([len(r) for r in self.regions])
 
     def contains(self, truth: ArrayLike) -> NDArray[np.bool_]:
-        """Whether some region of each frame holds the true state; truth (T, n)."""
+        """Whether some region of each frame holds the true state; truth (T, n).
+
+        In 3d the truth's ``ω`` is its absolute rotation vector (relative to the
+        identity); a region's ``ω`` is relative to the region's own orientation
+        ``q``, so the truth is re-expressed as ``log(q⁻¹ ⊗ q(ω_true))`` per region.
+        """
         truth = np.asarray(truth, dtype=float)
         return np.array(
             [
-                any(setmember.region_contains_point(self.problem, r, x) for r in regs)
+                any(
+                    setmember.region_contains_point(self.problem, r, self._in_frame(r, x))
+                    for r in regs
+                )
                 for regs, x in zip(self.regions, truth, strict=True)
             ]
         )
+
+    def _in_frame(self, region: Region, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.problem.model.space != "3d":
+            return x
+        om = self.problem.layout.omega
+        q_inv = region.orientation * np.array([1.0, -1.0, -1.0, -1.0])
+        q_rel = quaternion_multiply(q_inv, quaternion_from_rotation_vector(x[om]))
+        out = x.copy()
+        out[om] = rotation_vector_from_quaternion(q_rel)
+        return out
 
     def to_json(self) -> dict:
         """Per frame, every region with its centre and its lower/upper bound per name.

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -118,7 +118,7 @@ class SetMemberConfig:
     linearise_iterations: int = 3
     passes: int = 2
     split: bool = True
-    min_cut: float = 0.05
+    min_cut: float = 0.2
     max_regions: int = 8
     merge_ratio: float = 1.25
     scaled: bool = False
@@ -142,6 +142,10 @@ class Region:
         differenced observations are correlated through the shared joints, so
         each link is observed relative to the *bounded* position of its root
         joint rather than to its noisy observation). Reset by the prediction.
+    applied : tuple
+        Within one frame: ``(item, guides of its mode)`` after each observation was
+        fused, so that a later pass skips an observation whose mode has not changed.
+        Reset by the prediction.
     """
 
     center: NDArray[np.float64]
@@ -150,6 +154,7 @@ class Region:
     upper: NDArray[np.float64]
     orientation: NDArray[np.float64] = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
     joints: NDArray[np.float64] | None = None
+    applied: tuple = ()
 
     def guide_width(self) -> NDArray[np.float64]:
         return self.upper - self.lower
@@ -195,6 +200,19 @@ class ChainProblem:
     def guide_names(self) -> tuple[str, ...]:
         n = self.model.links
         return self.layout.names + tuple(f"theta_star{i}" for i in range(2, n + 1))
+
+
+def _with(region: Region, **changes) -> Region:
+    """``dataclasses.replace`` for :class:`Region`, without its per-call introspection."""
+    return Region(
+        changes.get("center", region.center),
+        changes.get("shape", region.shape),
+        changes.get("lower", region.lower),
+        changes.get("upper", region.upper),
+        changes.get("orientation", region.orientation),
+        changes.get("joints", region.joints),
+        changes.get("applied", region.applied),
+    )
 
 
 def _guide_matrix(model: ChainModel) -> NDArray[np.float64]:
@@ -303,7 +321,7 @@ def _tighten_guides(st: _Static, region: Region) -> Region | None:
     box = propagate(lo, hi, st.z_rows, st.z_b)
     if box.empty:
         return None
-    return replace(region, lower=box.lower, upper=box.upper)
+    return _with(region, lower=box.lower, upper=box.upper)
 
 
 def _fuse(
@@ -324,13 +342,13 @@ def _fuse(
         )
         if res.empty:
             return None
-        return replace(region, center=res.center * sc, shape=res.shape * np.outer(sc, sc))
+        return _with(region, center=res.center * sc, shape=res.shape * np.outer(sc, sc))
     res = fuse_slab(
         region.center, region.shape, m, rho, c, criterion=config.criterion, clip=config.clip
     )
     if res.empty:
         return None
-    return replace(region, center=res.center, shape=res.shape)
+    return _with(region, center=res.center, shape=res.shape)
 
 
 def _fuse_interval(
@@ -436,13 +454,14 @@ def predict_region(
         center, shape = center * sc, shape * S2
     else:
         center, shape = predict_outer(region.center, region.shape, None, st.W)
-    pred = replace(
+    pred = _with(
         region,
         center=center,
         shape=shape,
         lower=region.lower - st.widen,
         upper=region.upper + st.widen,
         joints=None,
+        applied=(),
     )
     pred = _fuse_guides(st, pred, config)  # eq. 5.34: the length guides cut the ellipsoid
     return None if pred is None else _tighten_guides(st, pred)
@@ -816,7 +835,7 @@ def _apply_mode_observation(
         upper[zi] = np.minimum(upper[zi], np.concatenate([a_hi, [env_hi[3]]]))
         if np.any(lower > upper):
             continue
-        r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
+        r = _tighten_guides(st, _with(r, lower=lower, upper=upper))
         if r is None:
             continue
         if joint_root is not None and r.joints is not None:
@@ -827,7 +846,7 @@ def _apply_mode_observation(
             if lo > hi:
                 continue
             J[link, k] = [lo, hi]
-            r = replace(r, joints=J)
+            r = _with(r, joints=J)
         out.append(r)
     return out
 
@@ -911,6 +930,24 @@ def _joint_range(problem, st, region: Region, J, i: int, k: int) -> tuple[float,
 
 def _apply_item(problem, st, region, item, config) -> list[Region]:
     link, k, y, dy = item
+    if link > 0:
+        zi = st.mode_z[link - 1]
+
+        def state(r: Region) -> NDArray[np.float64]:
+            # what the fusion depends on: the mode's guides and the root joint's bounds
+            return np.concatenate([r.lower[zi], r.upper[zi], r.joints[link - 1, k]])
+
+        now = state(region)
+        for done, old in region.applied:
+            if done == item and np.allclose(now, old, rtol=0.0, atol=1e-6):
+                return [region]  # nothing it depends on changed since it was fused
+        out = _apply_item_now(problem, st, region, item, config)
+        return [_with(r, applied=r.applied + ((item, state(r)),)) for r in out]
+    return _apply_item_now(problem, st, region, item, config)
+
+
+def _apply_item_now(problem, st, region, item, config) -> list[Region]:
+    link, k, y, dy = item
     if link == 0:
         lay = problem.layout
         m = np.zeros(st.n)
@@ -924,12 +961,12 @@ def _apply_item(problem, st, region, item, config) -> list[Region]:
         upper[j] = min(upper[j], y + dy)
         if lower[j] > upper[j]:
             return []
-        r = _tighten_guides(st, replace(r, lower=lower, upper=upper))
+        r = _tighten_guides(st, _with(r, lower=lower, upper=upper))
         if r is None:
             return []
         J = r.joints.copy()
         J[0, k] = [max(J[0, k, 0], lower[j]), min(J[0, k, 1], upper[j])]
-        return [replace(r, joints=J)]
+        return [_with(r, joints=J)]
     # the link's image component p = u_i - u_{i-1} lies in [y - dy - U_hi, y + dy - U_lo]
     u_lo, u_hi = _joint_range(problem, st, region, region.joints, link - 1, k)
     if not (np.isfinite(u_lo) and np.isfinite(u_hi)):
@@ -967,7 +1004,7 @@ def update_regions(
     st = _static(problem)
     items = _observation_items(problem, np.asarray(points, dtype=float))
     if region.joints is None:
-        region = replace(region, joints=_initial_joints(problem, region, points))
+        region = _with(region, joints=_initial_joints(problem, region, points))
     regions = [region]
     for ip in range(config.passes):
         for item in items:
@@ -1096,7 +1133,7 @@ def _recentre_orientation(problem: ChainProblem, region: Region) -> Region:
     lower, upper = region.lower.copy(), region.upper.copy()
     lower[lay.omega] -= w
     upper[lay.omega] -= w
-    return replace(
+    return _with(
         region, center=center, lower=lower, upper=upper, orientation=q / np.linalg.norm(q)
     )
 

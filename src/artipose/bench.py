@@ -1,0 +1,340 @@
+"""Frames per second of the stage-2 estimators on one CPU core: ``python -m artipose.bench``.
+
+Workloads (the thesis' 2-D three-link object, root fixed, 1-D observation of every joint
+and the tip; SPEC §6):
+
+* ``ellipsoid-one-region``: guided ellipsoids (table 5.1, ±3 px bounded noise, sampling
+  compensation of sec. 5.2 on) on a motion whose links never come near the pose parallel to
+  the image (``θ*_i`` in ``[0.8, 2.2]`` rad), so that the region does not split;
+* ``ellipsoid-multi-region``: the same estimator on a varied motion through the joint
+  limits with links passing parallel to the image (depth flips: several regions);
+* ``ekf-beam1``: the single EKF with truncation (table 4.1, Gaussian noise of 5 px²);
+* ``ekf-beam4-mirror``: the EKF with mirrored hypotheses, beam 4 (sec. 4.6).
+
+Each workload is run once to warm up (not timed), then ``--repeat`` times; the best time
+(``time.perf_counter``) gives frames per second. Targets (printed, not enforced):
+ellipsoid >= 300 frames/s, EKF >= 5,000 frames/s.
+
+Run as a script (``python -m artipose.bench``), the BLAS/OpenMP thread pools are limited to
+one thread (``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=MKL_NUM_THREADS=1``) before NumPy is
+imported, and the process is pinned to one CPU where the OS allows it; the output says
+what was done. ``--json PATH`` also writes the numbers as JSON.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_NUMPY_PRELOADED = "numpy" in sys.modules
+if __name__ == "__main__" and not _NUMPY_PRELOADED:
+    for _var in _THREAD_VARS:
+        os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from . import ekf  # noqa: E402
+from .chain import ChainModel  # noqa: E402
+from .constraints import parse_rules  # noqa: E402
+from .refine import run_ekf, run_setmember  # noqa: E402
+from .setmember import ChainProblem, SetMemberConfig  # noqa: E402
+from .sim import keyframe_motion, make_sequence  # noqa: E402
+
+__all__ = ["BenchResult", "run_benchmarks", "main"]
+
+ELLIPSOID_TARGET = 300.0  # frames/s
+EKF_TARGET = 5000.0  # frames/s
+SEED = 20240601
+
+# thesis table 5.1 (ellipsoid) and table 4.1 (EKF)
+TABLE_51_RULES = (
+    "|theta2 - theta3| <= pi/6",
+    "0 <= theta2 <= pi/2",
+    "0 <= theta3 <= pi/2",
+    "|r1 - r2| <= 15",
+    "|r2 - r3| <= 15",
+    "60 <= r1 <= 80",
+    "50 <= r2 <= 70",
+    "40 <= r3 <= 60",
+)
+TABLE_41_RULES = (
+    "|theta1 - theta2| <= pi/4",
+    "|theta2 - theta3| <= pi/6",
+    "0 <= theta1 <= 3*pi/4",
+    "0 <= theta2 <= pi/2",
+    "0 <= theta3 <= pi/2",
+    "|r1 - r2| <= 40",
+    "|r2 - r3| <= 10",
+    "30 <= r1 <= 90",
+    "25 <= r2 <= 70",
+    "25 <= r3 <= 70",
+)
+LENGTHS = (70.0, 60.0, 50.0)  # px
+BOUND = 3.0  # px, table 5.1
+EKF_STD = math.sqrt(5.0)  # px, table 4.1
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """Timing of one workload.
+
+    Attributes
+    ----------
+    name : str
+    frames : int
+        Frames per timed run.
+    seconds : list of float
+        Wall time of every timed run (warm-up excluded), s.
+    target : float
+        Target frames per second.
+    counts : dict
+        ``max`` and ``mean`` regions (ellipsoid) or hypotheses (EKF) per frame.
+    """
+
+    name: str
+    frames: int
+    seconds: list[float]
+    target: float
+    counts: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def best(self) -> float:
+        return min(self.seconds)
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.frames / self.best
+
+    def to_json(self) -> dict:
+        return {
+            "name": self.name,
+            "frames": self.frames,
+            "frames_per_second": self.frames_per_second,
+            "best_seconds": self.best,
+            "seconds": list(self.seconds),
+            "target_frames_per_second": self.target,
+            "meets_target": self.frames_per_second >= self.target,
+            "counts": dict(self.counts),
+        }
+
+
+def _angle_rows(rules: Sequence[str]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The angle-only rules as rows over (θ1, θ2, θ3), for generating motions."""
+    angle = [r for r in rules if "r" not in r.replace("theta", "")]
+    c = parse_rules(angle, ("theta1", "theta2", "theta3"))
+    return c.phi, c.b
+
+
+def _one_region_motion(frames: int, rng: np.random.Generator) -> NDArray[np.float64]:
+    """Table-5.1 motion with every cumulative angle θ*_i in [0.8, 2.2] rad: no link comes near
+    the pose parallel to the image (θ* = 0 or π), so that the mirrored branch (θ* -> -θ*, the
+    same image) stays far outside the region and it does not split."""
+    phi, b = _angle_rows(TABLE_51_RULES)
+    ranges = [[0.8, 1.2], [0.0, 0.5], [0.0, 0.5]]
+    return keyframe_motion(
+        frames, ranges, phi, b, max_step=0.099, limit_prob=0.8, hold=(5, 20),
+        start=[1.0, 0.25, 0.25], rng=rng,
+    )  # fmt: skip
+
+
+def _varied_motion(
+    frames: int, rng: np.random.Generator, rules: Sequence[str] = TABLE_51_RULES,
+    theta1: tuple[float, float] = (-1.6, 2.6),
+) -> NDArray[np.float64]:  # fmt: skip
+    """Varied motion through the joint limits; links pass parallel to the image (θ* = 0 or π)."""
+    phi, b = _angle_rows(rules)
+    ranges = [list(theta1), [0.0, math.pi / 2], [0.0, math.pi / 2]]
+    return keyframe_motion(
+        frames, ranges, phi, b, max_step=0.099, limit_prob=0.95, hold=(3, 15),
+        start=[0.05, 0.03, 0.03], rng=rng,
+    )  # fmt: skip
+
+
+def _ellipsoid_workload(frames: int, motion: Callable, rng: np.random.Generator):
+    model = ChainModel(3, "2d", "fixed")
+    lay = model.layout(False)
+    cons = parse_rules(TABLE_51_RULES, lay.names)
+    problem = ChainProblem(model, cons.phi, cons.b, BOUND, 0.1)
+    theta = motion(frames, rng)
+    seq = make_sequence(model, theta, LENGTHS, bound=BOUND * 0.999, rng=rng)
+    x0 = seq.state(0)
+    hw = np.zeros(lay.size)
+    hw[lay.theta], hw[lay.r] = 0.1, 20.0
+    shift = rng.uniform(-0.5, 0.5, lay.size) * hw
+    config = SetMemberConfig(compensate=True)
+
+    def run(n: int):
+        track = run_setmember(problem, x0 - hw + shift, x0 + hw + shift, seq.points[:n],
+                              config=config)  # fmt: skip
+        return track.counts()
+
+    return run
+
+
+def _ekf_workload(frames: int, config: ekf.EKFConfig, rng: np.random.Generator):
+    model = ChainModel(3, "2d", "fixed")
+    lay = model.layout(True)
+    cons = parse_rules(TABLE_41_RULES, lay.names)
+    problem = ekf.EKFProblem(model, cons.phi, cons.b, EKF_STD, 0.03)
+    theta = _varied_motion(frames, rng, TABLE_41_RULES, theta1=(0.0, 3 * math.pi / 4))
+    seq = make_sequence(model, theta, LENGTHS, noise="gauss", std=EKF_STD, rng=rng)
+    mean = seq.state(0, True)
+    mean[lay.theta] += rng.uniform(-0.2, 0.2, 3)
+    mean[lay.r] += rng.uniform(-10.0, 10.0, 3)
+    std = np.zeros(lay.size)
+    std[lay.theta], std[lay.dtheta], std[lay.r] = math.sqrt(0.2), 0.05, 20.0
+
+    def run(n: int):
+        return run_ekf(problem, mean, std, seq.points[:n], config=config).counts()
+
+    return run
+
+
+def _time(name: str, run: Callable, frames: int, repeat: int, target: float) -> BenchResult:
+    run(min(frames, 100))  # warm-up (caches, first-call costs): not timed
+    seconds = []
+    counts = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        counts = run(frames)
+        seconds.append(time.perf_counter() - t0)
+    c = {"max": int(np.max(counts)), "mean": float(np.mean(counts))}
+    return BenchResult(name, frames, seconds, target, c)
+
+
+def run_benchmarks(
+    frames: int = 500, repeat: int = 3, *, only: Sequence[str] | None = None
+) -> list[BenchResult]:
+    """Time every workload (or those named in ``only``) over ``frames`` frames, best of
+    ``repeat`` runs after one warm-up run."""
+    if frames < 2 or repeat < 1:
+        raise ValueError(f"expected frames >= 2 and repeat >= 1, got {frames} and {repeat}")
+    rng = np.random.default_rng(SEED)
+    workloads = {
+        "ellipsoid-one-region": (
+            lambda: _ellipsoid_workload(frames, _one_region_motion, rng),
+            ELLIPSOID_TARGET,
+        ),
+        "ellipsoid-multi-region": (
+            lambda: _ellipsoid_workload(frames, _varied_motion, rng),
+            ELLIPSOID_TARGET,
+        ),
+        "ekf-beam1": (
+            lambda: _ekf_workload(frames, ekf.EKFConfig(beam=1, mirror=False), rng),
+            EKF_TARGET,
+        ),
+        "ekf-beam4-mirror": (
+            lambda: _ekf_workload(frames, ekf.EKFConfig(beam=4, mirror=True), rng),
+            EKF_TARGET,
+        ),
+    }
+    names = list(workloads) if only is None else list(only)
+    unknown = [n for n in names if n not in workloads]
+    if unknown:
+        raise ValueError(f"unknown workload(s) {unknown}; known: {', '.join(workloads)}")
+    results = []
+    for name in names:
+        build, target = workloads[name]
+        results.append(_time(name, build(), frames, repeat, target))
+    return results
+
+
+def _pin_to_one_cpu() -> str:
+    """Pin this process to one CPU where the OS allows it; say what was done."""
+    if not hasattr(os, "sched_setaffinity"):
+        return "not pinned (no sched_setaffinity on this OS)"
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+    except OSError as err:
+        return f"not pinned ({err})"
+    return f"pinned to CPU {cpu}"
+
+
+def _threads_note() -> str:
+    values = ", ".join(f"{v}={os.environ.get(v, 'unset')}" for v in _THREAD_VARS)
+    if __name__ == "__main__" and not _NUMPY_PRELOADED:
+        return f"{values} (set before importing numpy)"
+    return f"{values} (not set by the benchmark: numpy was imported first)"
+
+
+def _table(results: list[BenchResult]) -> str:
+    head = (
+        f"{'workload':<24} {'frames/s':>10} {'target':>9}  {'status':<7} "
+        f"{'best s':>8}  counts per frame (max / mean)"
+    )
+    lines = [head, "-" * len(head)]
+    for r in results:
+        what = "regions" if r.name.startswith("ellipsoid") else "hypotheses"
+        ok = "ok" if r.frames_per_second >= r.target else "below"
+        lines.append(
+            f"{r.name:<24} {r.frames_per_second:>10.1f} {'>= ' + format(r.target, ',.0f'):>9}  "
+            f"{ok:<7} {r.best:>8.3f}  {what} {r.counts['max']} / {r.counts['mean']:.2f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m artipose.bench [--frames N] [--repeat R] [--json PATH] [--only NAME ...]``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m artipose.bench",
+        description="Frames per second of the stage-2 estimators on one CPU core.",
+    )
+    parser.add_argument("--frames", type=int, default=500, help="frames per run (default 500)")
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="timed runs per workload; the best counts (3)"
+    )
+    parser.add_argument("--json", type=Path, metavar="PATH", help="also write the numbers here")
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these workloads")
+    parser.add_argument("--no-pin", action="store_true", help="do not pin the process to one CPU")
+    args = parser.parse_args(argv)
+    if args.frames < 2:
+        parser.error(f"--frames must be at least 2, got {args.frames}")
+    if args.repeat < 1:
+        parser.error(f"--repeat must be at least 1, got {args.repeat}")
+    pin = "not pinned (--no-pin)" if args.no_pin else _pin_to_one_cpu()
+    threads = _threads_note()
+    try:
+        results = run_benchmarks(args.frames, args.repeat, only=args.only)
+    except ValueError as err:
+        parser.error(str(err))
+    print("artipose stage-2 benchmark, one core")
+    print(f"  threads: {threads}")
+    print(f"  cpu: {pin}")
+    print(
+        f"  python {platform.python_version()}, numpy {np.__version__}; "
+        f"{args.frames} frames per run, best of {args.repeat} (warm-up run excluded)"
+    )
+    print(f"  targets: ellipsoid >= {ELLIPSOID_TARGET:.0f} frames/s, EKF >= {EKF_TARGET:,.0f}")
+    print()
+    print(_table(results))
+    if args.json is not None:
+        payload = {
+            "frames": args.frames,
+            "repeat": args.repeat,
+            "threads": {v: os.environ.get(v) for v in _THREAD_VARS},
+            "threads_limited_before_numpy": __name__ == "__main__" and not _NUMPY_PRELOADED,
+            "cpu": pin,
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "results": [r.to_json() for r in results],
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

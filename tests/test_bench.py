@@ -1,0 +1,46 @@
+"""The benchmark script (artipose.bench) runs, prints its table and writes its JSON."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from artipose import bench
+
+
+def test_bench_writes_table_and_json(tmp_path, capsys):
+    path = tmp_path / "sub" / "bench.json"
+    code = bench.main(["--frames", "12", "--repeat", "2", "--json", str(path), "--no-pin"])
+    assert code == 0
+    out = capsys.readouterr().out
+    for name in ("ellipsoid-one-region", "ellipsoid-multi-region", "ekf-beam1", "ekf-beam4-mirror"):
+        assert name in out
+    assert "OMP_NUM_THREADS" in out and ">= 300" in out and ">= 5,000" in out
+    data = json.loads(path.read_text())
+    assert data["frames"] == 12 and data["repeat"] == 2
+    assert [r["name"] for r in data["results"]] == [
+        "ellipsoid-one-region",
+        "ellipsoid-multi-region",
+        "ekf-beam1",
+        "ekf-beam4-mirror",
+    ]
+    for r in data["results"]:
+        assert len(r["seconds"]) == 2
+        assert r["best_seconds"] == min(r["seconds"]) > 0
+        assert r["frames_per_second"] == pytest.approx(12 / r["best_seconds"])
+        assert r["counts"]["max"] >= 1
+    assert data["results"][2]["counts"]["max"] == 1  # beam 1: a single hypothesis
+
+
+def test_bench_one_region_motion_keeps_one_region():
+    (result,) = bench.run_benchmarks(150, 1, only=["ellipsoid-one-region"])
+    assert result.counts["max"] == 1
+
+
+@pytest.mark.parametrize("argv", [["--frames", "1"], ["--repeat", "0"], ["--only", "nope"]])
+def test_bench_rejects_bad_arguments(argv, capsys):
+    with pytest.raises(SystemExit) as err:
+        bench.main([*argv, "--no-pin"])
+    assert err.value.code == 2
+    assert "error" in capsys.readouterr().err
