@@ -5,22 +5,46 @@ with ``velocities=True``); constant-velocity dynamics ``x_{t+1} = A x_t + u_t``
 (eq. 4.2-4.3) with white acceleration noise on the angles and none on the
 lengths; the EKF update linearised at the prediction (eq. 4.12-4.18, Joseph
 form); linear inequality constraints by truncating the Gaussian (sec. 4.4,
-:mod:`artipose.truncation`); and several hypotheses (sec. 4.6): when link
-``i`` is nearly parallel to the image at the prediction (eq. 4.31,
-``|sin θ*_i| <= parallel_threshold``) the observation is also linearised at the
-prediction with link ``i`` mirrored through the image plane: the mirrored
-prediction (mean and covariance mapped by the mirror) is updated with the
-observation linearised at its mean, as the prediction itself is; hypotheses
-that violate a constraint by more than ``reject_sigma`` standard deviations are
-dropped, and the ``beam`` best by the likelihood of their mean under the
-prediction and the observation are kept.
+:mod:`artipose.truncation`); and several hypotheses (sec. 4.6): when links are
+nearly parallel to the image at the prediction (eq. 4.31,
+``|sin θ*_i| <= parallel_threshold``), every non-empty subset of them is mirrored
+through the image plane (up to ``2^k`` predictions for ``k`` parallel links, as the
+thesis counts them); each mirrored prediction (mean and covariance mapped by the
+mirror, an exact symmetry of the observation) is updated with the observation
+linearised at its mean, as the prediction itself is; every estimate is truncated;
+those whose untruncated mean violates a constraint by more than ``reject_sigma``
+standard deviations are dropped ("大きく制約を外れるものは間違いとみなして棄却");
+the rest are ranked by the likelihood of their (truncated) mean under the
+prediction times the fit of the observation at it, accumulated over frames, and the
+``beam`` best are kept.
 
 The mirrored linearisation exists for 2d chains (the mirror of one link is
-``θ*_i -> -θ*_i``); a 3d chain runs one hypothesis.
+``θ*_i -> 2nπ - θ*_i``); a 3d chain runs one hypothesis.
+
+Changes from the first version of this module (each found while reproducing
+experiments 1-2 and sec. 5.7.4, see :func:`artipose.experiments._ekf_sequence`):
+
+* When every candidate violated a constraint by more than ``reject_sigma``, the step
+  kept the *untruncated predictions*, dropping the observation and the constraints
+  for that frame: a single EKF (``beam=1``, no mirrors) then coasted on its velocity
+  whenever it was far outside the constraints, which is neither the thesis' "EKF with
+  truncation" (sec. 4.5) nor a sensible fallback. Now the truncated estimates are kept
+  (rejection only prunes among hypotheses; a lone estimate is truncated, never
+  dropped).
+* Only one link was mirrored at a time; the thesis generates all combinations of the
+  parallel links (up to ``2^n`` estimates, sec. 4.6): now every subset is mirrored.
+* The rank was the likelihood of the *untruncated* posterior mean; the thesis ranks
+  the estimates after the truncation of step 6: now the truncated mean is scored.
+* The innovation covariance ``S = C M C^T + W`` was Cholesky-factorised without a
+  fallback; after hard truncations ``M`` can be numerically singular and ``S``
+  numerically indefinite (it crashed on an over-confident filter): now an
+  eigen-decomposition with the eigenvalues raised to ``W``, which bounds them in exact
+  arithmetic, is the fallback (:func:`_solve_spd`).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -50,7 +74,8 @@ class EKFConfig:
         ``|sin θ*_i|`` at or below which link ``i`` counts as parallel (eq. 4.31).
     reject_sigma : float
         Drop a hypothesis whose mean violates a constraint by more than this
-        many standard deviations before truncation.
+        many standard deviations before truncation (unless every candidate does:
+        then the truncated estimates are kept).
     truncate : bool
         Apply the constraints by truncation (sec. 4.4).
     """
@@ -98,9 +123,7 @@ class Hypothesis:
 
     gaussian: Gaussian
     log_score: float = 0.0
-    orientation: NDArray[np.float64] = field(
-        default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0])
-    )
+    orientation: NDArray[np.float64] = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
     mirrored: tuple[int, ...] = ()
 
 
@@ -179,13 +202,11 @@ def _update(
     at: NDArray[np.float64],
     orientation,
     points,
-    score_under: Gaussian | None = None,
-) -> tuple[Gaussian, float] | None:
+) -> Gaussian | None:
     """EKF update of ``pred`` with the observation linearised at ``at`` (eq. 4.12-4.18).
 
-    Returns the posterior and its score ``log p(y | x̂) + log N(x̂; x̃, M)``: the
-    likelihood of its mean under the prediction ``score_under`` (default ``pred``),
-    or None when nothing is observed.
+    Returns the posterior (Joseph form of eq. 4.15, symmetric positive semi-definite), or
+    None when nothing is observed.
     """
     y, h, C = _observation(problem, at, orientation, points)
     if y.size == 0:
@@ -195,26 +216,47 @@ def _update(
     innov = y - h - C @ (pred.mean - at)
     M = pred.cov
     S = C @ M @ C.T + R * np.eye(y.size)  # C M C^T + W
-    cf = cho_factor(S)
-    K = cho_solve(cf, C @ M).T  # K = M C^T S^{-1}   (eq. 4.18)
+    K = _solve_spd(S, C @ M, R).T  # K = M C^T S^{-1}   (eq. 4.18)
     mean = pred.mean + K @ innov  # (eq. 4.14)
     IKC = np.eye(M.shape[0]) - K @ C
     cov = IKC @ M @ IKC.T + R * (K @ K.T)  # Joseph form of (I - KC) M (eq. 4.15), stays PSD
-    cov = 0.5 * (cov + cov.T)
-    # score of the posterior mean: observation fit plus prior density under the prediction
-    _, h_post, _ = _observation(problem, mean, orientation, points)
+    return Gaussian(mean, 0.5 * (cov + cov.T))
+
+
+def _solve_spd(S: NDArray[np.float64], B: NDArray[np.float64], floor: float) -> NDArray[np.float64]:
+    """``S^{-1} B`` for the innovation covariance ``S = C M C^T + W``, ``S >= W = floor I``.
+
+    Cholesky; when rounding has made ``S`` numerically indefinite (an ill-conditioned ``M``
+    after hard truncations, huge ``C``), the eigen-decomposition of its symmetric part with
+    the eigenvalues raised to ``floor``, which they are in exact arithmetic.
+    """
+    try:
+        return cho_solve(cho_factor(S), B)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(0.5 * (S + S.T))
+        return V @ ((V.T @ B) / np.maximum(w, floor)[:, None])
+
+
+def _score(problem: EKFProblem, mean, pred: Gaussian, orientation, points) -> float:
+    """Log score of an estimate's mean: ``log p(y | x̂) + log N(x̂; x̃, M)`` up to constants.
+
+    The likelihood of the mean under the prediction (sec. 4.6, the ranking of the beam),
+    times the fit of the observation at the mean.
+    """
+    y, h_post, _ = _observation(problem, mean, orientation, points)
     r = y - h_post
-    ref = pred if score_under is None else score_under
-    d = mean - ref.mean
-    cf_m = cho_factor(ref.cov + 1e-12 * np.eye(M.shape[0]))
-    score = -0.5 * float(r @ r) / R - 0.5 * float(d @ cho_solve(cf_m, d))
-    return Gaussian(mean, cov), score
+    d = mean - pred.mean
+    P = pred.cov + 1e-12 * np.eye(pred.cov.shape[0])
+    floor = 1e-12 * max(float(np.max(np.diag(P))), 1.0)
+    maha = float(d @ _solve_spd(P, d[:, None], floor)[:, 0])
+    return -0.5 * float(r @ r) / problem.observation_std**2 - 0.5 * maha
 
 
 def _parallel_links(problem: EKFProblem, x: NDArray[np.float64], config: EKFConfig) -> list[int]:
     lay = problem.layout
     theta_star = np.cumsum(x[lay.theta])
-    return [i + 1 for i, ts in enumerate(theta_star) if abs(math.sin(ts)) <= config.parallel_threshold]
+    thr = config.parallel_threshold
+    return [i + 1 for i, ts in enumerate(theta_star) if abs(math.sin(ts)) <= thr]
 
 
 def _recentre(problem: EKFProblem, hyp: Hypothesis) -> Hypothesis:
@@ -236,6 +278,30 @@ def _recentre(problem: EKFProblem, hyp: Hypothesis) -> Hypothesis:
     return Hypothesis(Gaussian(mean, cov), hyp.log_score, q / np.linalg.norm(q), hyp.mirrored)
 
 
+def _branches(
+    problem: EKFProblem, pred: Gaussian, config: EKFConfig
+) -> list[tuple[Gaussian, tuple[int, ...]]]:
+    """The prediction and its mirrors (sec. 4.6, steps 1-3).
+
+    For the links parallel to the image at the prediction (eq. 4.31), every non-empty subset
+    of them is mirrored through the image plane (up to ``2^k`` predictions for ``k``
+    parallel links, as the thesis counts them). A mirror maps mean and covariance (it is an
+    affine map); the other links' directions, hence the observation, are unchanged.
+    """
+    branches = [(pred, ())]
+    if not (config.mirror and problem.model.space == "2d"):
+        return branches
+    links = _parallel_links(problem, pred.mean, config)
+    for k in range(1, len(links) + 1):
+        for subset in itertools.combinations(links, k):
+            mean, cov = pred.mean, pred.cov
+            for link in subset:
+                Mx, cx = _mirror(problem, link, mean)
+                mean, cov = Mx @ mean + cx, Mx @ cov @ Mx.T
+            branches.append((Gaussian(mean, cov), subset))
+    return branches
+
+
 def step(
     problem: EKFProblem,
     hypotheses: Sequence[Hypothesis],
@@ -248,38 +314,35 @@ def step(
     """
     config = config or EKFConfig()
     children: list[Hypothesis] = []
-    rejected: list[tuple[float, Hypothesis]] = []
+    rejected: list[Hypothesis] = []
     for hyp in hypotheses:
         pred = predict(problem, hyp.gaussian)
         if points is None:
             children.append(Hypothesis(pred, hyp.log_score, hyp.orientation, hyp.mirrored))
             continue
         points_of = np.asarray(points, dtype=float)
-        # the prediction, and for every link parallel to the image its mirror through the
-        # image plane (the other depth branch), each linearised at its own mean
-        branches = [(pred, ())]
-        if config.mirror and problem.model.space == "2d":
-            for link in _parallel_links(problem, pred.mean, config):
-                Mx, cx = _mirror(problem, link, pred.mean)
-                branches.append((Gaussian(Mx @ pred.mean + cx, Mx @ pred.cov @ Mx.T), (link,)))
-        for prior, mirrored in branches:
-            res = _update(problem, prior, prior.mean, hyp.orientation, points_of, score_under=pred)
-            if res is None:
+        # the prediction, and the mirrors of the links parallel to the image through the
+        # image plane (the other depth branches), each linearised at its own mean
+        for prior, mirrored in _branches(problem, pred, config):
+            post = _update(problem, prior, prior.mean, hyp.orientation, points_of)
+            if post is None:
                 children.append(Hypothesis(pred, hyp.log_score, hyp.orientation, hyp.mirrored))
                 break
-            post, score = res
+            far_outside = False
             if config.truncate and problem.phi.shape[0]:
                 post, c = truncate_all(post, problem.phi, problem.b)
-                if np.any(c < -config.reject_sigma):
-                    rejected.append((float(np.min(c)), Hypothesis(
-                        post, hyp.log_score + score, hyp.orientation, hyp.mirrored + mirrored)))
-                    continue
-            children.append(
-                Hypothesis(post, hyp.log_score + score, hyp.orientation, hyp.mirrored + mirrored)
+                far_outside = bool(np.any(c < -config.reject_sigma))
+            # rank by the likelihood of the (truncated) estimate's mean under the prediction
+            score = _score(problem, post.mean, pred, hyp.orientation, points_of)
+            child = Hypothesis(
+                post, hyp.log_score + score, hyp.orientation, hyp.mirrored + mirrored
             )
+            (rejected if far_outside else children).append(child)
     if not children:
-        # every hypothesis violates the constraints: keep the truncated posteriors
-        children = [h for _, h in rejected]
+        # every candidate was far outside the constraints: nothing better to offer than the
+        # truncated estimates (a single EKF ends here whenever it is far outside: it keeps
+        # its truncated estimate, it never drops it)
+        children = rejected
     children.sort(key=lambda h: -h.log_score)
     kept = _distinct(children, config.beam)
     best = kept[0].log_score

@@ -69,7 +69,7 @@ class SlabFusion:
 def ellipsoid_contains(
     center: ArrayLike, shape: ArrayLike, x: ArrayLike, tol: float = 1e-9
 ) -> NDArray[np.bool_]:
-    """Whether the points ``x`` (..., n) lie in ``E(center, shape)``, up to ``tol`` in Mahalanobis²."""
+    """Whether points ``x`` (..., n) lie in ``E(center, shape)``, up to ``tol`` in Mahalanobis²."""
     center = np.asarray(center, dtype=float)
     d = np.asarray(x, dtype=float) - center
     chol = np.linalg.cholesky(np.asarray(shape, dtype=float))

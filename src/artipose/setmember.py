@@ -719,7 +719,11 @@ def _mode_linear(
 
 
 def _slab_from_errors(
-    m: NDArray[np.float64], h0: float, eta: NDArray[np.float64], y: float, e_min: float,
+    m: NDArray[np.float64],
+    h0: float,
+    eta: NDArray[np.float64],
+    y: float,
+    e_min: float,
     e_max: float,
 ) -> tuple[float, float]:
     """Slab ``|m^T w - ρ| <= c`` from the range of the signed errors (eq. 5.22-5.25).
@@ -819,8 +823,9 @@ def _apply_mode_observation(
         e2 = base - m[a] * (rh - eta[a])
         g = _mode_value(model, region, k, al)
         p1, p2 = g * rl, g * rh
-        stack = np.stack([np.minimum(e1, e2), np.maximum(e1, e2), rl, rh,
-                          np.minimum(p1, p2), np.maximum(p1, p2)])
+        stack = np.stack(
+            [np.minimum(e1, e2), np.maximum(e1, e2), rl, rh, np.minimum(p1, p2), np.maximum(p1, p2)]
+        )
         env_lo, env_hi = _envelopes(stack, samples, sel)
         rho, c = _slab_from_errors(m, h0, eta, y, float(env_lo[0]), float(env_hi[1]))
         r = _fuse(region, T.T @ m, rho, c, config)
@@ -1033,7 +1038,7 @@ def update_regions(
 
 # --------------------------------------------------------------------------- several regions
 def _ellipsoid_inside(inner: Region, outer: Region) -> bool:
-    """Sufficient test of ``E_inner ⊂ E_outer``: ``‖d‖ + σ_max(A) <= 1`` in outer's whitened frame."""
+    """Sufficient test of ``E_inner ⊂ E_outer``: ``‖d‖ + σ_max(A) <= 1``, whitened by the outer."""
     try:
         L2 = np.linalg.cholesky(outer.shape)
         L1 = np.linalg.cholesky(inner.shape)
@@ -1052,7 +1057,7 @@ def _region_inside(inner: Region, outer: Region) -> bool:
 
 
 def _hull(st: _Static, a: Region, b: Region) -> Region:
-    """A region that contains both ``a`` and ``b``: the guide hull and its circumscribed ellipsoid."""
+    """A region containing both ``a`` and ``b``: the guide hull and its circumscribed ellipsoid."""
     lower = np.minimum(a.lower, b.lower)
     upper = np.maximum(a.upper, b.upper)
     xlo, xhi = lower[: st.n], upper[: st.n]
@@ -1060,7 +1065,10 @@ def _hull(st: _Static, a: Region, b: Region) -> Region:
     joints = None
     if a.joints is not None and b.joints is not None:
         joints = np.stack(
-            [np.minimum(a.joints[..., 0], b.joints[..., 0]), np.maximum(a.joints[..., 1], b.joints[..., 1])],
+            [
+                np.minimum(a.joints[..., 0], b.joints[..., 0]),
+                np.maximum(a.joints[..., 1], b.joints[..., 1]),
+            ],
             axis=-1,
         )
     return Region(
@@ -1133,9 +1141,7 @@ def _recentre_orientation(problem: ChainProblem, region: Region) -> Region:
     lower, upper = region.lower.copy(), region.upper.copy()
     lower[lay.omega] -= w
     upper[lay.omega] -= w
-    return _with(
-        region, center=center, lower=lower, upper=upper, orientation=q / np.linalg.norm(q)
-    )
+    return _with(region, center=center, lower=lower, upper=upper, orientation=q / np.linalg.norm(q))
 
 
 def step(
