@@ -115,8 +115,17 @@ def test_refine_ekf(short, tmp_path, capsys):
     est = json.loads((out / "estimate.json").read_text())
     assert est["method"] == "ekf"
     names = est["names"]
-    assert names == ["theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3",
-                     "r1", "r2", "r3"]
+    assert names == [
+        "theta1",
+        "theta2",
+        "theta3",
+        "dtheta1",
+        "dtheta2",
+        "dtheta3",
+        "r1",
+        "r2",
+        "r3",
+    ]
     assert len(est["frames"]) == FRAMES
     for frame in est["frames"]:
         assert 1 <= len(frame["hypotheses"]) <= 3
@@ -139,8 +148,19 @@ def test_refine_gaps_and_criterion(tmp_path, capsys):
     obs = tmp_path / "gaps.csv"
     obs.write_text("\n".join(kept) + "\n")
     out = tmp_path / "out"
-    assert refine(CHAIN3 / "model.toml", obs, out, "--method", "ellipsoid", "--criterion", "det",
-                  "--quiet") == 0
+    assert (
+        refine(
+            CHAIN3 / "model.toml",
+            obs,
+            out,
+            "--method",
+            "ellipsoid",
+            "--criterion",
+            "det",
+            "--quiet",
+        )
+        == 0
+    )
     est = json.loads((out / "estimate.json").read_text())
     assert [f["frame"] for f in est["frames"]] == [0, 1, 2, 5, 6]
     assert est["config"]["criterion"] == "det"
@@ -167,8 +187,10 @@ def test_refine_arm3d(tmp_path, method):
         with open(arm3d / "truth.csv", newline="") as fh:
             true = {k: float(v) for k, v in list(csv.DictReader(fh))[7].items()}
         assert any(
-            all(r["lower"][s] - 1e-9 <= true[s] <= r["upper"][s] + 1e-9
-                for s in ("u0", "v0", "r1", "r2"))
+            all(
+                r["lower"][s] - 1e-9 <= true[s] <= r["upper"][s] + 1e-9
+                for s in ("u0", "v0", "r1", "r2")
+            )
             for r in last["regions"]
         )
     assert (out / ("ranges.png" if method == "ellipsoid" else "ekf.png")).exists()
@@ -209,33 +231,44 @@ def check_refused(capsys, argv_paths, out: Path, must: list[str]) -> str:
 
 def test_missing_model(tmp_path, capsys):
     missing = tmp_path / "nope.toml"
-    check_refused(capsys, (missing, CHAIN3 / "observations.csv"), tmp_path / "out",
-                  [str(missing), "no such file"])
+    check_refused(
+        capsys,
+        (missing, CHAIN3 / "observations.csv"),
+        tmp_path / "out",
+        [str(missing), "no such file"],
+    )
 
 
 def test_missing_observations(tmp_path, capsys):
     missing = tmp_path / "nope.csv"
-    check_refused(capsys, (CHAIN3 / "model.toml", missing), tmp_path / "out",
-                  [str(missing), "no such file"])
+    check_refused(
+        capsys, (CHAIN3 / "model.toml", missing), tmp_path / "out", [str(missing), "no such file"]
+    )
 
 
 def test_malformed_toml(tmp_path, capsys):
     model = bad_model(tmp_path, "[chain]\n", "[chain\n")
-    line = check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out",
-                         [str(model), "invalid TOML"])
+    line = check_refused(
+        capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out", [str(model), "invalid TOML"]
+    )
     assert re.search(re.escape(str(model)) + r":\d+:", line)
 
 
 def test_unknown_parameter_in_rule(tmp_path, capsys):
     model = bad_model(tmp_path, '"60 <= r1 <= 80"', '"60 <= r9 <= 80"')
-    check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out",
-                  [str(model), "r9"])
+    check_refused(
+        capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out", [str(model), "r9"]
+    )
 
 
 def test_empty_initial_region(tmp_path, capsys):
     model = bad_model(tmp_path, '"60 <= r1 <= 80"', '"85 <= r1 <= 90"')
-    check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out",
-                  [str(model), "empty initial region"])
+    check_refused(
+        capsys,
+        (model, CHAIN3 / "observations.csv"),
+        tmp_path / "out",
+        [str(model), "empty initial region"],
+    )
 
 
 def test_model_checked_before_observations(tmp_path, capsys):
@@ -247,13 +280,17 @@ def test_model_checked_before_observations(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     ("row", "text"),
-    [("0,7,12.5", "joint 7 out of range 0..3"), ("0,-1,12.5", "out of range"),
-     ("0,1,abc", "u is not a number")],
+    [
+        ("0,7,12.5", "joint 7 out of range 0..3"),
+        ("0,-1,12.5", "out of range"),
+        ("0,1,abc", "u is not a number"),
+    ],
 )
 def test_bad_csv_row(tmp_path, capsys, row, text):
     obs, line_number = bad_csv(tmp_path, row)
-    check_refused(capsys, (CHAIN3 / "model.toml", obs), tmp_path / "out",
-                  [f"{obs}:{line_number}:", text])
+    check_refused(
+        capsys, (CHAIN3 / "model.toml", obs), tmp_path / "out", [f"{obs}:{line_number}:", text]
+    )
 
 
 def test_out_is_a_file(short, tmp_path, capsys):
@@ -267,8 +304,13 @@ def test_out_is_a_file(short, tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "extra",
-    [["--method", "kalman"], [], ["--method", "ellipsoid", "--beam", "2"],
-     ["--method", "ekf", "--criterion", "det"], ["--method", "ekf", "--beam", "0"]],
+    [
+        ["--method", "kalman"],
+        [],
+        ["--method", "ellipsoid", "--beam", "2"],
+        ["--method", "ekf", "--criterion", "det"],
+        ["--method", "ekf", "--beam", "0"],
+    ],
 )
 def test_bad_arguments(short, tmp_path, capsys, extra):
     model, obs = short
@@ -334,7 +376,12 @@ def test_python_m_artipose():
     env = dict(os.environ)
     src = str(ROOT / "src")
     env["PYTHONPATH"] = src + os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else src
-    res = subprocess.run([sys.executable, "-m", "artipose", "--version"], capture_output=True,
-                         text=True, env=env, timeout=60)
+    res = subprocess.run(
+        [sys.executable, "-m", "artipose", "--version"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == f"artipose {artipose.__version__}"

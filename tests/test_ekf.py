@@ -122,8 +122,11 @@ def test_joseph_covariance_stays_symmetric_psd_over_many_random_steps():
     for obs_std, acc in [(math.sqrt(5.0), 0.01), (1e-3, 0.3), (50.0, 1e-4)]:
         problem = _problem(model, phi, b, obs_std=obs_std, acc=acc)
         mean = np.r_[0.8, 0.7, 0.9, 0.0, 0.0, 0.0, 60.0, 50.0, 45.0]
-        hyps = [ekf.initial_hypothesis(mean, np.r_[np.full(3, 0.45), np.full(3, 0.05),
-                                                   np.full(3, 20.0)])]
+        hyps = [
+            ekf.initial_hypothesis(
+                mean, np.r_[np.full(3, 0.45), np.full(3, 0.05), np.full(3, 20.0)]
+            )
+        ]
         x = mean.copy()
         for _ in range(150):
             x[lay.theta] += rng.normal(scale=0.05, size=3)
@@ -151,8 +154,9 @@ def test_mirror_keeps_the_observation_and_flips_the_depth_of_one_link(seed):
     for link in (1, 2, 3):
         M, c = ekf._mirror(problem, link, x)
         xm = M @ x + c
-        np.testing.assert_allclose(model.observe_points(xm, lay), model.observe_points(x, lay),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            model.observe_points(xm, lay), model.observe_points(x, lay), atol=1e-9
+        )
         seg = np.diff(model.joint_positions(x, lay), axis=0)  # link vectors (u, depth)
         seg_m = np.diff(model.joint_positions(xm, lay), axis=0)
         for j in range(3):
@@ -183,10 +187,12 @@ def test_branches_are_all_subsets_of_the_parallel_links():
     x = np.r_[0.1, 3.0, 0.2, 0.0, 0.0, 0.0, 50.0, 40.0, 30.0]
     branches = ekf._branches(problem, Gaussian(x, P), config)
     assert sorted(mir for _, mir in branches) == sorted(
-        [(), (1,), (2,), (3,), (1, 2), (1, 3), (2, 3), (1, 2, 3)])
+        [(), (1,), (2,), (3,), (1, 2), (1, 3), (2, 3), (1, 2, 3)]
+    )
     for g, _ in branches:
-        np.testing.assert_allclose(model.observe_points(g.mean, lay),
-                                   model.observe_points(x, lay), atol=1e-9)
+        np.testing.assert_allclose(
+            model.observe_points(g.mean, lay), model.observe_points(x, lay), atol=1e-9
+        )
         assert np.linalg.eigvalsh(g.cov).min() > 0
     # one parallel link only
     x2 = np.r_[0.8, 0.9, 1.3, 0.0, 0.0, 0.0, 50.0, 40.0, 30.0]  # θ* = (0.8, 1.7, 3.0)
@@ -225,8 +231,9 @@ def test_far_violation_keeps_the_truncated_estimate_of_a_single_ekf():
     mean = np.r_[0.8, 0.7, 0.9, 0.0, 0.0, 0.0, 60.0, 50.0, 45.0]
     std = np.r_[np.full(3, 0.3), np.full(3, 0.05), np.full(3, 1.0)]
     points = model.observe_points(mean, lay)
-    (h,) = ekf.step(problem, [ekf.initial_hypothesis(mean, std)], points,
-                    ekf.EKFConfig(beam=1, mirror=False))
+    (h,) = ekf.step(
+        problem, [ekf.initial_hypothesis(mean, std)], points, ekf.EKFConfig(beam=1, mirror=False)
+    )
     assert h.gaussian.mean[lay.r.start] <= 40.0 + 1e-6
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -123,6 +124,17 @@ class ChainModel:
 
     def layout(self, velocities: bool = False) -> StateLayout:
         """State layout, with the joint velocities ``θ̇`` (EKF) or without (set-membership)."""
+        return self._layout_with_velocities if velocities else self._layout_plain
+
+    @cached_property
+    def _layout_plain(self) -> StateLayout:
+        return self._make_layout(False)
+
+    @cached_property
+    def _layout_with_velocities(self) -> StateLayout:
+        return self._make_layout(True)
+
+    def _make_layout(self, velocities: bool) -> StateLayout:
         n = self.links
         names: list[str] = []
         if self.root == "free":

@@ -61,9 +61,7 @@ def _seed(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a non-negative integer, got {text!r}"
-        ) from None
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
     return value
@@ -162,8 +160,8 @@ def _refine_ellipsoid(args, spec, model, obs):
         root_change=spec.root_change_bound,
         rotation_change=spec.rotation_change_bound,
     )
-    config = SetMemberConfig() if args.criterion is None else SetMemberConfig(
-        criterion=args.criterion
+    config = (
+        SetMemberConfig() if args.criterion is None else SetMemberConfig(criterion=args.criterion)
     )
     lower, upper = spec.initial_bounds()
     try:  # the estimator's own check of the initial region (load_model checked it by LP)
@@ -171,8 +169,9 @@ def _refine_ellipsoid(args, spec, model, obs):
     except ValueError as err:
         raise CLIError(f"{spec.path}: {err}") from None
     t0 = time.perf_counter()
-    track = run_setmember(problem, lower, upper, obs.points, frames=obs.frames, config=config,
-                          progress=not args.quiet)
+    track = run_setmember(
+        problem, lower, upper, obs.points, frames=obs.frames, config=config, progress=not args.quiet
+    )
     elapsed = time.perf_counter() - t0
 
     estimate = track.to_json()
@@ -202,8 +201,15 @@ def _refine_ellipsoid(args, spec, model, obs):
     def ranges(path: Path) -> None:
         from . import viz
 
-        viz.plot_ranges(path, track.frames, pick, lo[:, idx], hi[:, idx], per_region=per_region,
-                        title=f"guided ellipsoids: {Path(obs.path).name}")
+        viz.plot_ranges(
+            path,
+            track.frames,
+            pick,
+            lo[:, idx],
+            hi[:, idx],
+            per_region=per_region,
+            title=f"guided ellipsoids: {Path(obs.path).name}",
+        )
 
     def regions(path: Path) -> None:
         from . import viz
@@ -249,13 +255,17 @@ def _refine_ekf(args, spec, model, obs):
     std[layout.dtheta] = spec.angle_change_bound  # velocities: mean 0
     config = ekf.EKFConfig() if args.beam is None else ekf.EKFConfig(beam=args.beam)
     t0 = time.perf_counter()
-    track = run_ekf(problem, mean, std, obs.points, frames=obs.frames, config=config,
-                    progress=not args.quiet)
+    track = run_ekf(
+        problem, mean, std, obs.points, frames=obs.frames, config=config, progress=not args.quiet
+    )
     elapsed = time.perf_counter() - t0
 
     estimate = track.to_json()
-    estimate["config"] = {"beam": config.beam, "observation_std": problem.observation_std,
-                          "acceleration_std": problem.acceleration_std}
+    estimate["config"] = {
+        "beam": config.beam,
+        "observation_std": problem.observation_std,
+        "acceleration_std": problem.acceleration_std,
+    }
     if model.space == "3d":  # ω is relative to each hypothesis' orientation quaternion
         for frame, hyps in zip(estimate["frames"], track.hypotheses, strict=True):
             for item, hyp in zip(frame["hypotheses"], hyps, strict=True):
@@ -289,14 +299,21 @@ def _refine_ekf(args, spec, model, obs):
     def gaussian(path: Path) -> None:
         from . import viz
 
-        viz.plot_gaussian_track(path, track.frames, pick, mean_t[:, idx], std_t[:, idx],
-                                title=f"EKF, best hypothesis: {Path(obs.path).name}")
+        viz.plot_gaussian_track(
+            path,
+            track.frames,
+            pick,
+            mean_t[:, idx],
+            std_t[:, idx],
+            title=f"EKF, best hypothesis: {Path(obs.path).name}",
+        )
 
     def hypotheses(path: Path) -> None:
         from . import viz
 
-        viz.plot_counts(path, track.frames, counts, label="hypotheses",
-                        title="hypotheses per frame")
+        viz.plot_counts(
+            path, track.frames, counts, label="hypotheses", title="hypotheses per frame"
+        )
 
     figures: list[tuple[str, Callable[[Path], None]]] = [("ekf.png", gaussian)]
     if counts.max() > 1:
@@ -334,8 +351,10 @@ def _fmt(value: Any) -> str:
         return str(value)
     if isinstance(value, float):
         return f"{value:.4g}"
-    if isinstance(value, list | tuple) and len(value) == 2 and all(
-        isinstance(v, int | float) and not isinstance(v, bool) for v in value
+    if (
+        isinstance(value, list | tuple)
+        and len(value) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
     ):
         return f"[{_fmt(value[0])}, {_fmt(value[1])}]"
     return ""
@@ -378,9 +397,7 @@ def _experiment(args: argparse.Namespace) -> int:
             print(f"{name:<{width}}  {exp.summary}")
         return EXIT_OK
     if args.name is None:
-        raise CLIError(
-            "expected an experiment NAME or --list; known: " + ", ".join(EXPERIMENTS)
-        )
+        raise CLIError("expected an experiment NAME or --list; known: " + ", ".join(EXPERIMENTS))
     if args.name not in EXPERIMENTS:
         raise CLIError(f"unknown experiment {args.name!r}; known: {', '.join(EXPERIMENTS)}")
     if args.out is None:
@@ -396,8 +413,10 @@ def _experiment(args: argparse.Namespace) -> int:
     path = write_json(out / "metrics.json", metrics)
     started = time.time() - elapsed - 1.0
     figures = sorted(p.name for p in out.glob("*.png") if p.stat().st_mtime >= started)
-    print(f"experiment {metrics.get('experiment', args.name)} (seed {metrics.get('seed')}), "
-          f"{elapsed:.1f} s:")
+    print(
+        f"experiment {metrics.get('experiment', args.name)} (seed {metrics.get('seed')}), "
+        f"{elapsed:.1f} s:"
+    )
     lines = _metric_lines(metrics)
     print("\n".join(lines[:20] + (["  ..."] if len(lines) > 20 else [])))
     print(f"wrote {path}" + (f" and {', '.join(figures)}" if figures else ""))
@@ -428,20 +447,28 @@ def _parser() -> argparse.ArgumentParser:
     )
     refine.add_argument("model", metavar="MODEL.toml", help="the chain, its prior and noise")
     refine.add_argument(
-        "observations", metavar="OBSERVATIONS.csv",
+        "observations",
+        metavar="OBSERVATIONS.csv",
         help="frame,joint,u (2d) or frame,joint,u,v (3d); a missing row = unobserved",
     )
     refine.add_argument(
-        "--method", required=True, choices=("ellipsoid", "ekf"),
+        "--method",
+        required=True,
+        choices=("ellipsoid", "ekf"),
         help="ellipsoid: guaranteed ranges (guided ellipsoids); ekf: Gaussian hypotheses",
     )
     refine.add_argument("--out", required=True, metavar="DIR", help="output folder")
     refine.add_argument(
-        "--criterion", choices=("trace", "det"), default=None,
+        "--criterion",
+        choices=("trace", "det"),
+        default=None,
         help="ellipsoid only: fuse slabs by minimum trace (default) or determinant",
     )
     refine.add_argument(
-        "--beam", type=_positive_int, default=None, metavar="B",
+        "--beam",
+        type=_positive_int,
+        default=None,
+        metavar="B",
         help="ekf only: hypotheses kept per frame (default 4)",
     )
     refine.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -457,7 +484,10 @@ def _parser() -> argparse.ArgumentParser:
     experiment.add_argument("--list", action="store_true", help="list the experiments")
     experiment.add_argument("--out", metavar="DIR", help="output folder")
     experiment.add_argument(
-        "--seed", type=_seed, default=None, metavar="N",
+        "--seed",
+        type=_seed,
+        default=None,
+        metavar="N",
         help="random seed (default: the experiment's own)",
     )
     experiment.set_defaults(handler=_experiment)

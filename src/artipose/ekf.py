@@ -48,11 +48,10 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import cho_factor, cho_solve
-
 from .chain import ChainModel, StateLayout, cumulative_matrix
 from .geometry import quaternion_from_rotation_vector, quaternion_multiply
 from .truncation import Gaussian, truncate_all
@@ -116,6 +115,11 @@ class EKFProblem:
     def layout(self) -> StateLayout:
         return self.model.layout(velocities=True)
 
+    @cached_property
+    def dynamics(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(A, U)``: the constant-velocity transition (eq. 4.3) and its process noise."""
+        return _dynamics(self)
+
 
 @dataclass(frozen=True)
 class Hypothesis:
@@ -159,7 +163,7 @@ def initial_hypothesis(
 
 def predict(problem: EKFProblem, g: Gaussian) -> Gaussian:
     """``x̃ = A x̂`` (eq. 4.13), ``M = A P A^T + U`` (eq. 4.16)."""
-    A, U = _dynamics(problem)
+    A, U = problem.dynamics
     return Gaussian(A @ g.mean, A @ g.cov @ A.T + U)
 
 
@@ -231,10 +235,21 @@ def _solve_spd(S: NDArray[np.float64], B: NDArray[np.float64], floor: float) -> 
     the eigenvalues raised to ``floor``, which they are in exact arithmetic.
     """
     try:
-        return cho_solve(cho_factor(S), B)
+        L = np.linalg.cholesky(S)
+        return np.linalg.solve(L.T, np.linalg.solve(L, B))
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh(0.5 * (S + S.T))
         return V @ ((V.T @ B) / np.maximum(w, floor)[:, None])
+
+
+def _residual(problem: EKFProblem, x, orientation, points) -> NDArray[np.float64]:
+    """``y - h(x)`` over the observed coordinates (no Jacobian)."""
+    model, lay = problem.model, problem.layout
+    pts = np.asarray(points, dtype=float).reshape(model.links + 1, model.image_dim)
+    mask = np.isfinite(pts)
+    if model.root == "fixed":
+        mask[0] = False
+    return pts[mask] - model.observe_points(x, lay, orientation)[mask]
 
 
 def _score(problem: EKFProblem, mean, pred: Gaussian, orientation, points) -> float:
@@ -243,8 +258,7 @@ def _score(problem: EKFProblem, mean, pred: Gaussian, orientation, points) -> fl
     The likelihood of the mean under the prediction (sec. 4.6, the ranking of the beam),
     times the fit of the observation at the mean.
     """
-    y, h_post, _ = _observation(problem, mean, orientation, points)
-    r = y - h_post
+    r = _residual(problem, mean, orientation, points)
     d = mean - pred.mean
     P = pred.cov + 1e-12 * np.eye(pred.cov.shape[0])
     floor = 1e-12 * max(float(np.max(np.diag(P))), 1.0)
@@ -332,8 +346,10 @@ def step(
             if config.truncate and problem.phi.shape[0]:
                 post, c = truncate_all(post, problem.phi, problem.b)
                 far_outside = bool(np.any(c < -config.reject_sigma))
-            # rank by the likelihood of the (truncated) estimate's mean under the prediction
-            score = _score(problem, post.mean, pred, hyp.orientation, points_of)
+            # rank by the likelihood of the (truncated) estimate's mean under the prediction;
+            # a single EKF (beam 1, no mirrors) has nothing to rank
+            ranked = config.beam > 1 or config.mirror
+            score = _score(problem, post.mean, pred, hyp.orientation, points_of) if ranked else 0.0
             child = Hypothesis(
                 post, hyp.log_score + score, hyp.orientation, hyp.mirrored + mirrored
             )
