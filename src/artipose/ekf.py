@@ -52,6 +52,7 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
 from .chain import ChainModel, StateLayout, cumulative_matrix
 from .geometry import quaternion_from_rotation_vector, quaternion_multiply
 from .truncation import Gaussian, truncate_all
