@@ -47,6 +47,7 @@ from numpy.typing import NDArray  # noqa: E402
 from . import ekf  # noqa: E402
 from .chain import ChainModel  # noqa: E402
 from .constraints import parse_rules  # noqa: E402
+from .experiments import TABLE_41_RULES, TABLE_51_RULES  # noqa: E402
 from .refine import run_ekf, run_setmember  # noqa: E402
 from .setmember import ChainProblem, SetMemberConfig  # noqa: E402
 from .sim import keyframe_motion, make_sequence  # noqa: E402
@@ -57,29 +58,6 @@ ELLIPSOID_TARGET = 300.0  # frames/s
 EKF_TARGET = 5000.0  # frames/s
 SEED = 20240601
 
-# thesis table 5.1 (ellipsoid) and table 4.1 (EKF)
-TABLE_51_RULES = (
-    "|theta2 - theta3| <= pi/6",
-    "0 <= theta2 <= pi/2",
-    "0 <= theta3 <= pi/2",
-    "|r1 - r2| <= 15",
-    "|r2 - r3| <= 15",
-    "60 <= r1 <= 80",
-    "50 <= r2 <= 70",
-    "40 <= r3 <= 60",
-)
-TABLE_41_RULES = (
-    "|theta1 - theta2| <= pi/4",
-    "|theta2 - theta3| <= pi/6",
-    "0 <= theta1 <= 3*pi/4",
-    "0 <= theta2 <= pi/2",
-    "0 <= theta3 <= pi/2",
-    "|r1 - r2| <= 40",
-    "|r2 - r3| <= 10",
-    "30 <= r1 <= 90",
-    "25 <= r2 <= 70",
-    "25 <= r3 <= 70",
-)
 LENGTHS = (70.0, 60.0, 50.0)  # px
 BOUND = 3.0  # px, table 5.1
 EKF_STD = math.sqrt(5.0)  # px, table 4.1

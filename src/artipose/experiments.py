@@ -317,11 +317,12 @@ def _ekf_metrics(track: EKFTrack, truth: NDArray) -> dict:
     }
 
 
-def run_ekf_truncation(seed: int, out: Path | None) -> dict:
-    """Single EKF with constraint truncation loses link 3 (fig. 4.4-4.5)."""
+def _run_ekf_experiment(
+    seed: int, out: Path | None, config: ekf.EKFConfig, stem: str, title: str
+) -> dict:
     seq, mean, std, problem = _ekf_sequence(seed)
     t0 = time.perf_counter()
-    track = run_ekf(problem, mean, std, seq.points, config=ekf.EKFConfig(beam=1, mirror=False))
+    track = run_ekf(problem, mean, std, seq.points, config=config)
     elapsed = time.perf_counter() - t0
     truth = _truth_states(seq, True)
     metrics = _ekf_metrics(track, truth) | {
@@ -329,24 +330,26 @@ def run_ekf_truncation(seed: int, out: Path | None) -> dict:
         "seconds_per_frame": elapsed / len(track.frames),
     }
     if out is not None:
-        _plot_ekf(track, truth, out, "ekf_truncation", "single EKF with truncation")
+        _plot_ekf(track, truth, out, stem, title)
     return metrics
+
+
+def run_ekf_truncation(seed: int, out: Path | None) -> dict:
+    """Single EKF with constraint truncation loses link 3 (fig. 4.4-4.5)."""
+    return _run_ekf_experiment(
+        seed,
+        out,
+        ekf.EKFConfig(beam=1, mirror=False),
+        "ekf_truncation",
+        "single EKF with truncation",
+    )
 
 
 def run_ekf_multi(seed: int, out: Path | None) -> dict:
     """Several EKF hypotheses from mirrored linearisations keep the track (fig. 4.10-4.14)."""
-    seq, mean, std, problem = _ekf_sequence(seed)
-    t0 = time.perf_counter()
-    track = run_ekf(problem, mean, std, seq.points, config=ekf.EKFConfig(beam=4, mirror=True))
-    elapsed = time.perf_counter() - t0
-    truth = _truth_states(seq, True)
-    metrics = _ekf_metrics(track, truth) | {
-        "frames": len(track.frames),
-        "seconds_per_frame": elapsed / len(track.frames),
-    }
-    if out is not None:
-        _plot_ekf(track, truth, out, "ekf_multi", "EKF with mirrored hypotheses")
-    return metrics
+    return _run_ekf_experiment(
+        seed, out, ekf.EKFConfig(beam=4, mirror=True), "ekf_multi", "EKF with mirrored hypotheses"
+    )
 
 
 # ------------------------------------------------------------------ static (fig. 4.15 / 5.7)
