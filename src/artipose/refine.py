@@ -252,8 +252,9 @@ def run_ekf(
     frames = _frame_numbers(points, frames)
     hyp = ekf.initial_hypothesis(mean, std, orientation)
     hyps = [hyp]
-    # the first frame: update without prediction (a prediction with zero velocity is the identity
-    # on the angles; its process noise is negligible next to the initial spread)
+    # the first frame goes through a whole step too: its prediction moves the angles by the
+    # initial velocities and adds one frame of process noise, negligible next to the initial
+    # spread
     hyps = ekf.step(problem, hyps, points[0], config)
     out = [hyps]
     for t in tqdm(range(1, len(frames)), disable=not progress, desc="ekf", unit="frame"):
