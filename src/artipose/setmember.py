@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -191,6 +192,11 @@ class ChainProblem:
     def layout(self) -> StateLayout:
         return self.model.layout(velocities=False)
 
+    @cached_property
+    def derived(self) -> _Static:
+        """Matrices derived from the problem once (mode maps, constraint rows over the guides)."""
+        return _derive(self)
+
     @property
     def guide_matrix(self) -> NDArray[np.float64]:
         """``(k, n)``: rows of the identity, then the cumulative sums ``θ*_2..θ*_n``."""
@@ -242,9 +248,11 @@ class _Static:
 
 
 def _static(problem: ChainProblem) -> _Static:
-    cached = _STATIC_CACHE.get(id(problem))
-    if cached is not None and cached[0] is problem:
-        return cached[1]
+    """The problem's derived matrices, computed once per problem (``ChainProblem.derived``)."""
+    return problem.derived
+
+
+def _derive(problem: ChainProblem) -> _Static:
     model, lay = problem.model, problem.layout
     n, links = lay.size, model.links
     G = _guide_matrix(model)
@@ -282,13 +290,7 @@ def _static(problem: ChainProblem) -> _Static:
         zi.append(lay.r.start + i - 1)
         modes.append(T)
         mode_z.append(np.asarray(zi))
-    st = _Static(n, G, z_rows, z_b, W, widen, tuple(modes), tuple(mode_z), a)
-    _STATIC_CACHE.clear()
-    _STATIC_CACHE[id(problem)] = (problem, st)
-    return st
-
-
-_STATIC_CACHE: dict[int, tuple[ChainProblem, _Static]] = {}
+    return _Static(n, G, z_rows, z_b, W, widen, tuple(modes), tuple(mode_z), a)
 
 
 # --------------------------------------------------------------------------- region basics
