@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
@@ -465,11 +465,15 @@ def test_update_keeps_every_consistent_state(seed, links, root):
     problem, lower, upper, points, truth, _ = random_case(seed, links, root, 6, missing=0.1)
     rng = np.random.default_rng(seed + 3)
     track = run_setmember(problem, lower, upper, points[:5])
+    found = 0
     for region in track.regions[-1]:
         pred = predict_region(problem, region)
         X, covered, _ = _check_update(problem, pred, points[5], rng)
-        assert len(X) > 0
+        found += len(X)
         assert covered.all(), f"{np.count_nonzero(~covered)} of {len(X)} consistent states lost"
+    # a region may hold no state consistent with the next frame (a branch about to die), and
+    # rejection sampling can miss a thin consistent set: such an example checks nothing
+    assume(found > 0)
 
 
 @pytest.mark.parametrize("seed", range(3))
