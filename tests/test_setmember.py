@@ -23,6 +23,7 @@ from artipose import sim
 from artipose.chain import ChainModel
 from artipose.constraints import parse_rules
 from artipose.ellipsoid import fuse_slab, predict_outer
+from artipose.experiments import TABLE_51_RULES
 from artipose.geometry import (
     quaternion_from_rotation_vector,
     quaternion_multiply,
@@ -41,16 +42,6 @@ from artipose.setmember import (
 )
 
 SEEDS = st.integers(0, 2**32 - 1)
-TABLE_51_RULES = (
-    "|theta2 - theta3| <= pi/6",
-    "0 <= theta2 <= pi/2",
-    "0 <= theta3 <= pi/2",
-    "|r1 - r2| <= 15",
-    "|r2 - r3| <= 15",
-    "60 <= r1 <= 80",
-    "50 <= r2 <= 70",
-    "40 <= r3 <= 60",
-)
 
 
 # ---------------------------------------------------------------- random problems
