@@ -74,8 +74,17 @@ def main() -> None:
     lay = model.layout(False)
     cons = parse_rules(ANGLE_RULES, ("theta1", "theta2"))
     ranges = [[0.0, 3 * np.pi / 4], [0.0, 3 * np.pi / 4]]
-    theta = sim.keyframe_motion(FRAMES, ranges, cons.phi, cons.b, max_step=0.075,
-                                limit_prob=0.5, hold=(2, 8), start=[0.6, 0.9], rng=rng)
+    theta = sim.keyframe_motion(
+        FRAMES,
+        ranges,
+        cons.phi,
+        cons.b,
+        max_step=0.075,
+        limit_prob=0.5,
+        hold=(2, 8),
+        start=[0.6, 0.9],
+        rng=rng,
+    )
     # the root drifts, the plane turns slowly (both within their bounds per frame)
     root = np.array([120.0, 80.0]) + np.cumsum(
         rng.uniform(-0.9 * ROOT_CHANGE, 0.9 * ROOT_CHANGE, (FRAMES, 2)), axis=0
@@ -98,8 +107,10 @@ def main() -> None:
         f"v0 = {interval(root[0, 1], 3.0, rng.uniform(-1, 1))}",
     ]
     for k, axis in enumerate("xyz"):
-        initial.append(f"omega_{axis} = {interval(omega[0, k], 0.1, rng.uniform(-0.05, 0.05))}"
-                       + ("    # rad" if k == 0 else ""))
+        initial.append(
+            f"omega_{axis} = {interval(omega[0, k], 0.1, rng.uniform(-0.05, 0.05))}"
+            + ("    # rad" if k == 0 else "")
+        )
     for i in range(2):
         initial.append(f"theta{i + 1} = {interval(theta[0, i], 0.1, rng.uniform(-0.05, 0.05))}")
     initial += ["r1 = [45, 75]", "r2 = [35, 55]"]
@@ -107,9 +118,14 @@ def main() -> None:
 
     OUT.mkdir(exist_ok=True)
     (OUT / "model.toml").write_text(
-        MODEL.format(initial="\n".join(initial), rules=rules, bound=BOUND,
-                     angle_change=ANGLE_CHANGE, root_change=ROOT_CHANGE,
-                     rotation_change=ROTATION_CHANGE)
+        MODEL.format(
+            initial="\n".join(initial),
+            rules=rules,
+            bound=BOUND,
+            angle_change=ANGLE_CHANGE,
+            root_change=ROOT_CHANGE,
+            rotation_change=ROTATION_CHANGE,
+        )
     )
     hidden = {(j, f) for j, a, b in HIDDEN for f in range(a, b + 1)}
     lines = [

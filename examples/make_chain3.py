@@ -26,6 +26,7 @@ import numpy as np
 from artipose import sim
 from artipose.chain import ChainModel
 from artipose.constraints import parse_rules
+from artipose.experiments import TABLE_51_RULES
 
 SEED = 7
 FRAMES = 120
@@ -85,16 +86,6 @@ angle_change = {angle_change:.2f}   # rad: maximum change of every joint angle b
 # acceleration_std = 0.05  # rad per frame^2; default angle_change / 2
 """
 
-TABLE_51_RULES = (
-    "|theta2 - theta3| <= pi/6",
-    "0 <= theta2 <= pi/2",
-    "0 <= theta3 <= pi/2",
-    "|r1 - r2| <= 15",
-    "|r2 - r3| <= 15",
-    "60 <= r1 <= 80",
-    "50 <= r2 <= 70",
-    "40 <= r3 <= 60",
-)
 INITIAL_LENGTHS = ((60.0, 80.0), (50.0, 70.0), (40.0, 60.0))
 
 
@@ -104,8 +95,17 @@ def main() -> None:
     cons = parse_rules(ANGLE_RULES, ("theta1", "theta2", "theta3"))
     ranges = [[-0.8, 2.0], [0.0, math.pi / 2], [0.0, math.pi / 2]]
     start = np.array([0.45, 0.5, 0.65]) + rng.uniform(-0.05, 0.05, 3)
-    theta = sim.keyframe_motion(FRAMES, ranges, cons.phi, cons.b, max_step=0.095,
-                                limit_prob=0.6, hold=(3, 12), start=start, rng=rng)
+    theta = sim.keyframe_motion(
+        FRAMES,
+        ranges,
+        cons.phi,
+        cons.b,
+        max_step=0.095,
+        limit_prob=0.6,
+        hold=(3, 12),
+        start=start,
+        rng=rng,
+    )
     assert np.max(np.abs(np.diff(theta, axis=0))) <= ANGLE_CHANGE
     seq = sim.make_sequence(model, theta, LENGTHS, noise="uniform", bound=NOISE, rng=rng)
 
@@ -114,18 +114,15 @@ def main() -> None:
     lo = np.floor((theta[0] - 0.1 + shift) * 100) / 100
     hi = np.ceil((theta[0] + 0.1 + shift) * 100) / 100
     assert np.all(lo <= theta[0]) and np.all(theta[0] <= hi)
-    angles = "\n".join(
-        f"theta{i + 1} = [{lo[i]:.2f}, {hi[i]:.2f}]" for i in range(3)
-    )
-    lengths = "\n".join(
-        f"r{i + 1} = [{a:g}, {b:g}]" for i, (a, b) in enumerate(INITIAL_LENGTHS)
-    )
+    angles = "\n".join(f"theta{i + 1} = [{lo[i]:.2f}, {hi[i]:.2f}]" for i in range(3))
+    lengths = "\n".join(f"r{i + 1} = [{a:g}, {b:g}]" for i, (a, b) in enumerate(INITIAL_LENGTHS))
     rules = "\n".join(f'    "{rule}",' for rule in TABLE_51_RULES)
 
     OUT.mkdir(exist_ok=True)
     (OUT / "model.toml").write_text(
-        MODEL.format(angles=angles, lengths=lengths, rules=rules, bound=BOUND,
-                     angle_change=ANGLE_CHANGE)
+        MODEL.format(
+            angles=angles, lengths=lengths, rules=rules, bound=BOUND, angle_change=ANGLE_CHANGE
+        )
     )
 
     hidden = {(j, f) for j, a, b in HIDDEN for f in range(a, b + 1)}

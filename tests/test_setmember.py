@@ -467,13 +467,9 @@ def test_update_keeps_every_consistent_state(seed, links, root):
     assume(found > 0)
 
 
-@pytest.mark.parametrize("seed", range(3))
-@pytest.mark.parametrize("theta", [(1.45, 0.9, 0.8), (1.45, 1.1, 0.6), (0.05, 0.03, 0.03)])
-def test_update_near_parallel_link(seed, theta):
-    """Link 3 (or every link) nearly parallel to the image: the observation band is curved and
-    two-sided in θ* (the depth flip). Brute force over the predicted region: every state whose
-    observation is within ±3 px of the observed one stays in some returned region."""
-    rng = np.random.default_rng(seed)
+def _predicted_around(theta, rng):
+    """Table 5.1 problem, the pose ``theta`` with r = (70, 60, 50), its initial region
+    (angles ± 0.1 rad, lengths ± 10 px, the truth off-centre) and that region predicted."""
     problem = table51_problem()
     lay = problem.layout
     x0 = np.zeros(lay.size)
@@ -483,7 +479,18 @@ def test_update_near_parallel_link(seed, theta):
     hw[lay.theta], hw[lay.r] = 0.1, 10.0
     shift = rng.uniform(-0.5, 0.5, lay.size) * hw
     region = initial_region(problem, x0 - hw + shift, x0 + hw + shift)
-    pred = predict_region(problem, region)
+    return problem, x0, predict_region(problem, region)
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("theta", [(1.45, 0.9, 0.8), (1.45, 1.1, 0.6), (0.05, 0.03, 0.03)])
+def test_update_near_parallel_link(seed, theta):
+    """Link 3 (or every link) nearly parallel to the image: the observation band is curved and
+    two-sided in θ* (the depth flip). Brute force over the predicted region: every state whose
+    observation is within ±3 px of the observed one stays in some returned region."""
+    rng = np.random.default_rng(seed)
+    problem, x0, pred = _predicted_around(theta, rng)
+    lay = problem.layout
     x1 = x0.copy()
     x1[lay.theta] += rng.uniform(-0.1, 0.1, 3)
     clean = problem.model.observe_points(x1, lay)
@@ -506,15 +513,8 @@ def test_update_keeps_state_at_the_edge_of_the_bound(seed, theta):
     """The worst case of the band: a state of the predicted region (many near its boundary)
     observed with every error at ±0.9999 of the bound must stay in some returned region."""
     rng = np.random.default_rng(seed)
-    problem = table51_problem()
+    problem, x0, pred = _predicted_around(theta, rng)
     lay = problem.layout
-    x0 = np.zeros(lay.size)
-    x0[lay.theta] = theta
-    x0[lay.r] = [70.0, 60.0, 50.0]
-    hw = np.zeros(lay.size)
-    hw[lay.theta], hw[lay.r] = 0.1, 10.0
-    shift = rng.uniform(-0.5, 0.5, lay.size) * hw
-    pred = predict_region(problem, initial_region(problem, x0 - hw + shift, x0 + hw + shift))
     X = sample_region(problem, pred, rng, 2000)
     X = X[satisfies(problem, X)]
     assert len(X) >= 15

@@ -97,6 +97,16 @@ def _cumulative_rows(names: Sequence[str], links: int) -> NDArray[np.float64]:
     return rows
 
 
+def _summary_head(frames: NDArray[np.int64], elapsed: float) -> dict[str, Any]:
+    """The frame range and time per frame, shared by both methods' summary.json."""
+    return {
+        "frames": int(len(frames)),
+        "first_frame": int(frames[0]),
+        "last_frame": int(frames[-1]),
+        "seconds_per_frame": elapsed / len(frames),
+    }
+
+
 def _named(names: Sequence[str], values: NDArray[np.float64]) -> dict[str, float]:
     return {s: float(v) for s, v in zip(names, values, strict=True)}
 
@@ -182,11 +192,7 @@ def _refine_ellipsoid(args, spec, model, obs):
     names = list(track.names)
     lo, hi = track.bounds()
     counts = track.counts()
-    summary = {
-        "frames": int(len(track.frames)),
-        "first_frame": int(track.frames[0]),
-        "last_frame": int(track.frames[-1]),
-        "seconds_per_frame": elapsed / len(track.frames),
+    summary = _summary_head(track.frames, elapsed) | {
         "final_regions": int(counts[-1]),
         "max_regions": int(counts.max()),
         "final_bounds": {s: [float(lo[-1, j]), float(hi[-1, j])] for j, s in enumerate(names)},
@@ -280,11 +286,7 @@ def _refine_ekf(args, spec, model, obs):
     )
     std_t = np.sqrt(np.maximum(var_t, 0.0))
     counts = track.counts()
-    summary = {
-        "frames": int(len(track.frames)),
-        "first_frame": int(track.frames[0]),
-        "last_frame": int(track.frames[-1]),
-        "seconds_per_frame": elapsed / len(track.frames),
+    summary = _summary_head(track.frames, elapsed) | {
         "final_hypotheses": int(counts[-1]),
         "max_hypotheses": int(counts.max()),
         "final_mean": _named(all_names, mean_t[-1]),

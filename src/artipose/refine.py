@@ -195,6 +195,18 @@ def _frame_numbers(points: NDArray[np.float64], frames: ArrayLike | None) -> NDA
     return frames
 
 
+def _loop(step, state, points, frames, progress: bool, desc: str) -> list:
+    """Step an estimator over frames 1.. (``state`` is that of frame 0); frame gaps are
+    predicted through with ``step(state, None)``. Returns the state of every frame."""
+    out = [state]
+    for t in tqdm(range(1, len(frames)), disable=not progress, desc=desc, unit="frame"):
+        for _ in range(int(frames[t] - frames[t - 1]) - 1):
+            state = step(state, None)
+        state = step(state, points[t])
+        out.append(state)
+    return out
+
+
 def run_setmember(
     problem: ChainProblem,
     lower: ArrayLike,
@@ -223,12 +235,11 @@ def run_setmember(
     frames = _frame_numbers(points, frames)
     region = setmember.initial_region(problem, lower, upper, orientation, config)
     regions = setmember.update_regions(problem, region, points[0], config) or [region]
-    out = [regions]
-    for t in tqdm(range(1, len(frames)), disable=not progress, desc="ellipsoid", unit="frame"):
-        for _ in range(int(frames[t] - frames[t - 1]) - 1):
-            regions = setmember.step(problem, regions, None, config)
-        regions = setmember.step(problem, regions, points[t], config)
-        out.append(regions)
+
+    def step(state, obs):
+        return setmember.step(problem, state, obs, config)
+
+    out = _loop(step, regions, points, frames, progress, "ellipsoid")
     return SetMemberTrack(problem, frames, out)
 
 
@@ -256,10 +267,9 @@ def run_ekf(
     # initial velocities and adds one frame of process noise, negligible next to the initial
     # spread
     hyps = ekf.step(problem, hyps, points[0], config)
-    out = [hyps]
-    for t in tqdm(range(1, len(frames)), disable=not progress, desc="ekf", unit="frame"):
-        for _ in range(int(frames[t] - frames[t - 1]) - 1):
-            hyps = ekf.step(problem, hyps, None, config)
-        hyps = ekf.step(problem, hyps, points[t], config)
-        out.append(hyps)
+
+    def step(state, obs):
+        return ekf.step(problem, state, obs, config)
+
+    out = _loop(step, hyps, points, frames, progress, "ekf")
     return EKFTrack(problem, frames, out)
