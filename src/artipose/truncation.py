@@ -32,7 +32,7 @@ __all__ = [
 ]
 
 _SQRT_2_OVER_PI = math.sqrt(2.0 / math.pi)
-_SKIP_DISTANCE = 5.0  # faces further than 5σ cut less than 3e-7 of the mass: skipped
+_SKIP_DISTANCE = 8.0  # faces further than 8σ from the mean cut less than 1e-15 of the mass
 
 
 @dataclass(frozen=True)
