@@ -1,0 +1,468 @@
+"""The input of ``artipose track INPUT``: a folder of silhouette images or a video,
+read frame by frame into binary hand masks.
+
+INPUT is one of
+
+* a folder of images (``.png .jpg .jpeg .bmp .tif .tiff .pgm .ppm``), read in natural
+  order (``frame2`` before ``frame10``); other files (``truth.json``, notes) and hidden
+  files (names starting with ``.``, such as the temporary files of an interrupted
+  atomic write) are ignored. ``artipose simulate`` writes ``0000.png, 0001.png, ...``
+  and ``truth.json``;
+* a single image: a sequence of one frame;
+* a video in any container imageio's ffmpeg plugin reads (``.mp4 .avi .mov .mkv .webm``
+  and more), or an animated ``.gif`` (read with pillow). Videos are streamed, never
+  held in memory whole.
+
+Segmentation (:func:`segment`): the hand is bright on a dark background. A binary image
+(two distinct values) is taken as it is, the brighter value being the hand; any other
+image is thresholded with Otsu's method on its grey levels. With ``as_mask`` every
+nonzero pixel is hand.
+
+Problems with INPUT as a whole are an :class:`~artipose.modelfile.InputError` whose
+message is one line, ``PATH: what is wrong``. A single unreadable image inside a folder
+is not: its :class:`Frame` carries the reason in ``error`` and the sequence goes on.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .modelfile import InputError
+
+__all__ = [
+    "Frame",
+    "IMAGE_SUFFIXES",
+    "VIDEO_SUFFIXES",
+    "list_inputs",
+    "read_frames",
+    "segment",
+    "truth_path",
+    "count_frames",
+]
+
+IMAGE_SUFFIXES: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
+"""File name endings (lower case) taken as images in a folder."""
+
+VIDEO_SUFFIXES: tuple[str, ...] = (
+    ".mp4",
+    ".m4v",
+    ".avi",
+    ".mov",
+    ".mkv",
+    ".webm",
+    ".mpg",
+    ".mpeg",
+    ".wmv",
+    ".flv",
+    ".gif",
+)
+"""File name endings (lower case) taken as videos; others are tried as image, then video."""
+
+_TRUTH_NAME = "truth.json"
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame of the input sequence.
+
+    ``index``: 0-based position in the sequence. ``name``: the file name for a folder,
+    ``'frame 12'`` (the index) for a video. ``image``: (H, W) or (H, W, 3) uint8 as read
+    (an alpha channel dropped, other bit depths scaled to 0-255); None if unreadable.
+    ``mask``: (H, W) bool, True = hand; None if the frame could not be read or
+    segmented. ``error``: one line saying why, else None.
+    """
+
+    index: int
+    name: str
+    image: NDArray[np.uint8] | None
+    mask: NDArray[np.bool_] | None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the frame has a mask."""
+        return self.error is None and self.mask is not None
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _natural_key(name: str) -> tuple[Any, ...]:
+    """Sort key: digit runs compare as numbers, text case-insensitively (``a2 < a10``)."""
+    parts = re.split(r"(\d+)", name.casefold())
+    # Even positions are text, odd positions digit runs, so elements of two keys
+    # always compare str with str and int with int.
+    return (tuple(int(p) if i % 2 else p for i, p in enumerate(parts)), name)
+
+
+def _one_line(err: BaseException, path: str | None = None, limit: int = 140) -> str:
+    """A short one-line reason from an exception (first line, path removed, capped)."""
+    text = str(err).strip()
+    line = text.splitlines()[0].strip() if text else type(err).__name__
+    if path:
+        line = line.replace(path, "the file")
+    line = line.split(". ")[0].strip()
+    if len(line) > limit:
+        line = line[: limit - 3].rstrip() + "..."
+    return line or type(err).__name__
+
+
+def _is_video_path(path: Path) -> bool:
+    return path.suffix.lower() in VIDEO_SUFFIXES
+
+
+def _is_gif(path: Path) -> bool:
+    return path.suffix.lower() == ".gif"
+
+
+class _QuietResourceWarnings(warnings.catch_warnings):
+    """Silence the ResourceWarnings imageio's ffmpeg reader raises when it drops the
+    pipes of an ffmpeg process that has already exited (imageio-ffmpeg 0.8 leaves them
+    unclosed). Used only around the calls that finish such a process, never across a
+    ``yield``, so the caller's warning filters are untouched while it holds a frame."""
+
+    def __enter__(self) -> None:
+        super().__enter__()
+        warnings.simplefilter("ignore", ResourceWarning)
+
+
+def _read_image_file(path: Path) -> tuple[NDArray | None, str | None]:
+    """``(array, None)``: the first image in ``path`` (read with pillow, which knows all
+    of :data:`IMAGE_SUFFIXES`); ``(None, one-line reason)`` when it cannot be read."""
+    import imageio.v3 as iio
+
+    with _QuietResourceWarnings():
+        try:
+            return np.asarray(iio.imread(path, index=0, plugin="pillow")), None
+        except Exception as err:  # any reader failure means "cannot read"
+            reason = _one_line(err, str(path))
+    if "can not handle the given uri" in reason:  # imageio's wording for "not an image"
+        reason = "pillow cannot decode it"
+    return None, reason
+
+
+def _probe_video(path: Path) -> str | None:
+    """None when ``path`` opens as a video, else a one-line reason."""
+    import imageio.v3 as iio
+
+    reason: str | None = None
+    with _QuietResourceWarnings():
+        try:
+            if _is_gif(path):
+                props = iio.improps(path, plugin="pillow")
+                if props.shape is None or len(props.shape) < 2:
+                    reason = "no image data"
+            else:
+                with iio.imopen(path, "r", plugin="FFMPEG") as f:
+                    meta = f.metadata()
+                if not meta.get("size"):
+                    reason = "no video stream"
+        except Exception as err:  # any reader failure means "cannot read"
+            reason = _one_line(err, str(path))
+    return reason
+
+
+def _to_uint8(arr: NDArray) -> NDArray[np.uint8]:
+    """Scale any numeric image to uint8 for display (uint8 unchanged)."""
+    if arr.dtype == np.uint8:
+        return arr
+    if arr.dtype == np.bool_:
+        return arr.astype(np.uint8) * np.uint8(255)
+    if np.issubdtype(arr.dtype, np.integer):
+        lo, hi = (int(arr.min()), int(arr.max())) if arr.size else (0, 0)
+        if lo >= 0 and hi <= 255:
+            return arr.astype(np.uint8)
+        if lo >= 0 and np.issubdtype(arr.dtype, np.unsignedinteger):
+            scale = 255.0 / np.iinfo(arr.dtype).max
+            return np.round(arr * scale).astype(np.uint8)
+        work = arr.astype(np.float64)
+    else:
+        work = np.nan_to_num(arr.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        lo_f, hi_f = (float(work.min()), float(work.max())) if work.size else (0.0, 0.0)
+        if lo_f >= 0.0 and hi_f <= 1.0:
+            return np.round(work * 255.0).astype(np.uint8)
+    lo_f, hi_f = float(work.min()), float(work.max())
+    if hi_f <= lo_f:
+        return np.zeros(work.shape, dtype=np.uint8)
+    return np.round((work - lo_f) * (255.0 / (hi_f - lo_f))).astype(np.uint8)
+
+
+def _normalise_channels(arr: NDArray) -> NDArray:
+    """(H, W), (H, W, 1), (H, W, 2: grey + alpha), (H, W, 3), (H, W, 4: RGBA) ->
+    (H, W) or (H, W, 3); raises ValueError for anything else."""
+    if arr.ndim == 2:
+        return arr
+    if arr.ndim == 3:
+        c = arr.shape[2]
+        if c == 1 or c == 2:
+            return arr[:, :, 0]
+        if c == 3:
+            return arr
+        if c == 4:
+            return arr[:, :, :3]
+    raise ValueError(f"unsupported image shape {arr.shape}, expected (H, W) or (H, W, 3)")
+
+
+def _full_scale(dtype: np.dtype) -> float:
+    """The value of 'white' for an image dtype (floats: 1)."""
+    if dtype == np.bool_:
+        return 1.0
+    if np.issubdtype(dtype, np.integer):
+        return 255.0 if np.dtype(dtype).itemsize == 1 else float(np.iinfo(dtype).max)
+    return 1.0
+
+
+# ----------------------------------------------------------------------------- public
+
+
+def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
+    """Hand mask of one image: True = hand, the hand bright on a dark background.
+
+    ``image``: (H, W) or (H, W, 3|4) of any numeric dtype (an alpha channel is ignored).
+    Returns (H, W) bool.
+
+    * ``as_mask``: every nonzero pixel (in any colour channel) is hand.
+    * binary image (exactly two distinct grey levels): the brighter level is hand.
+    * uniform image (one grey level, where Otsu's threshold is undefined): all hand when
+      the level is above half of full scale (255 for uint8, 1.0 for floats), else none.
+    * otherwise: grey levels (ITU-R 709 luma for colour) thresholded with Otsu's method
+      (``skimage.filters.threshold_otsu``), pixels above the threshold are hand.
+    """
+    arr = _normalise_channels(np.asarray(image))
+    if arr.dtype == np.bool_:
+        arr = arr.astype(np.uint8)
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise ValueError(f"unsupported image dtype {arr.dtype}")
+    if as_mask:
+        nz = arr != 0
+        return np.any(nz, axis=2) if nz.ndim == 3 else nz
+    if arr.ndim == 3:
+        rgb = arr.astype(np.float64)
+        grey = rgb @ np.array([0.2125, 0.7154, 0.0721])
+    elif np.issubdtype(arr.dtype, np.floating):
+        grey = arr.astype(np.float64)
+    else:
+        grey = arr
+    if np.issubdtype(grey.dtype, np.floating) and not np.all(np.isfinite(grey)):
+        grey = np.nan_to_num(grey, nan=0.0, posinf=0.0, neginf=0.0)
+    if grey.size == 0:
+        return np.zeros(grey.shape, dtype=bool)
+    lo, hi = grey.min(), grey.max()
+    if lo == hi:
+        bright = float(lo) > 0.5 * _full_scale(arr.dtype)
+        return np.full(grey.shape, bright, dtype=bool)
+    is_hi = grey == hi
+    if np.all(is_hi | (grey == lo)):
+        return is_hi
+    from skimage.filters import threshold_otsu
+
+    return grey > threshold_otsu(grey)
+
+
+def list_inputs(path: str | os.PathLike[str]) -> tuple[str, list[Path] | Path]:
+    """What INPUT is: ``('folder', image paths in natural order)`` or ``('video', path)``.
+
+    A single image file is ``('folder', [path])``: a sequence of one frame. Raises
+    :class:`InputError` (one line, ``PATH: what is wrong``) for a missing path, a folder
+    without images, and a file that is neither a readable image nor a readable video.
+    """
+    p = Path(path)
+    where = str(path)
+    if not p.exists():
+        raise InputError(f"{where}: no such file or folder")
+    if p.is_dir():
+        try:
+            entries = list(p.iterdir())
+        except OSError as err:
+            raise InputError(f"{where}: cannot list the folder ({_one_line(err)})") from None
+        images = [
+            e
+            for e in entries
+            if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".") and e.is_file()
+        ]
+        if not images:
+            raise InputError(
+                f"{where}: no images in the folder (expected {' '.join(IMAGE_SUFFIXES)})"
+            )
+        images.sort(key=lambda e: _natural_key(e.name))
+        return "folder", images
+    if not p.is_file():
+        raise InputError(f"{where}: not a file or a folder")
+    suffix = p.suffix.lower()
+    if suffix in IMAGE_SUFFIXES:
+        _, reason = _read_image_file(p)
+        if reason is not None:
+            raise InputError(
+                f"{where}: not an image or a video (cannot read it as an image: {reason})"
+            )
+        return "folder", [p]
+    if suffix in VIDEO_SUFFIXES:
+        reason = _probe_video(p)
+        if reason is not None:
+            raise InputError(
+                f"{where}: not an image or a video (cannot open it as a video: {reason})"
+            )
+        return "video", p
+    # Unknown ending: an image by its content, else whatever ffmpeg makes of it.
+    if _read_image_file(p)[1] is None:
+        return "folder", [p]
+    if _probe_video(p) is None:
+        return "video", p
+    raise InputError(
+        f"{where}: not an image or a video (expected a folder of images, an image "
+        f"({' '.join(IMAGE_SUFFIXES)}) or a video ({' '.join(VIDEO_SUFFIXES)}))"
+    )
+
+
+def truth_path(path: str | os.PathLike[str]) -> Path | None:
+    """``truth.json`` beside INPUT, if it exists: inside the folder for a folder, in the
+    video's directory for a video. None otherwise, and for a single image (a
+    ``truth.json`` beside it describes a whole sequence, not that one frame)."""
+    p = Path(path)
+    if p.is_dir():
+        cand = p / _TRUTH_NAME
+    elif p.is_file() and _is_video_path(p):
+        cand = p.parent / _TRUTH_NAME
+    else:
+        return None
+    return cand if cand.is_file() else None
+
+
+def count_frames(path: str | os.PathLike[str], *, exact: bool = False) -> int | None:
+    """Number of frames of INPUT; None when it cannot be told.
+
+    Exact for folders, single images and GIFs. For other videos it is the container's
+    duration x frame rate (rounded), which needs no decoding but may be off by a frame
+    or so for variable frame rates; ``exact=True`` decodes the video to count (slow for
+    long videos). Raises :class:`InputError` like :func:`list_inputs`.
+    """
+    kind, src = list_inputs(path)
+    if kind == "folder":
+        assert isinstance(src, list)
+        return len(src)
+    assert isinstance(src, Path)
+    import imageio.v3 as iio
+
+    with _QuietResourceWarnings():
+        try:
+            if _is_gif(src):
+                n = iio.improps(src, plugin="pillow").n_images
+                return int(n) if n is not None else 1
+            if exact:
+                import imageio_ffmpeg
+
+                return int(imageio_ffmpeg.count_frames_and_secs(str(src))[0])
+            with iio.imopen(src, "r", plugin="FFMPEG") as f:
+                meta = f.metadata()
+            fps, duration = meta.get("fps"), meta.get("duration")
+            if fps and duration and np.isfinite(fps) and np.isfinite(duration):
+                return max(int(round(float(fps) * float(duration))), 0)
+        except Exception:  # unknown count, the reader will tell what is wrong
+            return None
+    return None
+
+
+def _frame_from_array(index: int, name: str, raw: NDArray, as_mask: bool) -> Frame:
+    try:
+        arr = _normalise_channels(np.asarray(raw))
+    except ValueError as err:
+        return Frame(index, name, None, None, str(err))
+    image = _to_uint8(arr)
+    try:
+        mask = segment(arr, as_mask=as_mask)
+    except Exception as err:
+        return Frame(index, name, image, None, f"cannot segment: {_one_line(err)}")
+    return Frame(index, name, image, mask, None)
+
+
+def _folder_frames(paths: list[Path], as_mask: bool) -> Iterator[Frame]:
+    for index, p in enumerate(paths):
+        raw, reason = _read_image_file(p)
+        if raw is None:  # one bad file must not end the sequence
+            yield Frame(index, p.name, None, None, f"not a readable image ({reason})")
+            continue
+        yield _frame_from_array(index, p.name, raw, as_mask)
+
+
+def _video_frames(path: Path, as_mask: bool) -> Iterator[Frame]:
+    import imageio.v3 as iio
+
+    plugin = "pillow" if _is_gif(path) else "FFMPEG"
+    with _QuietResourceWarnings():
+        try:
+            handle = iio.imopen(path, "r", plugin=plugin)
+            frames = iter(handle.iter())
+        except Exception as err:
+            reason = _one_line(err, str(path))
+            handle = None
+    if handle is None:
+        raise InputError(f"{path}: cannot open the video ({reason})")
+    index = 0
+    try:
+        while True:
+            error: str | None = None
+            with _QuietResourceWarnings():
+                try:
+                    raw = next(frames)
+                except StopIteration:
+                    break
+                except Exception as err:  # a broken stream ends the sequence
+                    error = f"cannot decode the video from here on ({_one_line(err, str(path))})"
+            if error is not None:
+                yield Frame(index, f"frame {index}", None, None, error)
+                break
+            yield _frame_from_array(index, f"frame {index}", raw, as_mask)
+            index += 1
+    finally:
+        with _QuietResourceWarnings():
+            frames.close()  # ends the reader and its ffmpeg process
+            handle.close()
+
+
+def read_frames(
+    path: str | os.PathLike[str], *, as_mask: bool = False, progress: bool = False
+) -> Iterator[Frame]:
+    """The frames of INPUT, one :class:`Frame` at a time, segmented with :func:`segment`.
+
+    ``as_mask``: the images are masks already (nonzero = hand). ``progress``: a tqdm
+    progress bar on stderr. INPUT is checked at once (:class:`InputError` from
+    :func:`list_inputs` is raised by this call, not by the first ``next``); frames are
+    read lazily. An unreadable image in a folder gives a Frame with ``error`` set and
+    the sequence goes on; a video whose stream breaks gives one such Frame and ends.
+    """
+    kind, src = list_inputs(path)
+    if kind == "folder":
+        assert isinstance(src, list)
+        frames = _folder_frames(src, as_mask)
+        total: int | None = len(src)
+    else:
+        assert isinstance(src, Path)
+        frames = _video_frames(src, as_mask)
+        total = count_frames(src) if progress else None
+    if not progress:
+        return frames
+    return _with_progress(frames, total, Path(path).name)
+
+
+def _with_progress(frames: Iterator[Frame], total: int | None, desc: str) -> Iterator[Frame]:
+    from tqdm import tqdm
+
+    try:
+        with tqdm(total=total, desc=desc, unit="frame", file=sys.stderr) as bar:
+            for frame in frames:
+                bar.update(1)
+                yield frame
+    finally:
+        close = getattr(frames, "close", None)
+        if close is not None:  # a reader left early stops its ffmpeg process now
+            close()

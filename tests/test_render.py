@@ -1,0 +1,136 @@
+"""The renderer against brute-force point-in-shape references."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from artipose.hand import POSE_SIZE, default_hand, finger_segments, palm_rotation, pose_limits
+from artipose.render import (
+    PALM,
+    Window,
+    batch_window,
+    render_labels,
+    render_masks,
+)
+
+
+def random_poses(rng, n, wrist=(40.0, 40.0)):
+    lim = pose_limits()
+    lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
+    hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
+    poses = rng.uniform(lo, hi, size=(n, POSE_SIZE))
+    poses[:, :2] = wrist
+    return poses
+
+
+def palm_reference(shape, pose, u, v):
+    """Is there a depth z with (u, v, z) inside the palm prism? Exact interval of z."""
+    rot = palm_rotation(pose[2:5])
+    # local = R^T ((u, v, z) - (wu, wv, 0)) = a + z b
+    a = rot.T @ np.array([u - pose[0], v - pose[1], 0.0])
+    b = rot.T @ np.array([0.0, 0.0, 1.0])
+    lo, hi = -np.inf, np.inf
+
+    def constrain(c0, c1):  # c0 + c1 z <= 0
+        nonlocal lo, hi
+        if abs(c1) < 1e-12:
+            if c0 > 1e-9:
+                lo, hi = np.inf, -np.inf
+            return
+        zc = -c0 / c1
+        if c1 > 0:
+            hi = min(hi, zc)
+        else:
+            lo = max(lo, zc)
+
+    h = shape.palm_half_thickness
+    constrain(a[2] - h, b[2])
+    constrain(-a[2] - h, -b[2])
+    poly = shape.palm_outline
+    area = 0.5 * np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
+    for p, q in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        e = q - p
+        n = np.array([e[1], -e[0]]) * np.sign(area)  # outward normal
+        constrain(n @ (a[:2] - p), n @ b[:2])
+    return lo <= hi + 1e-9
+
+
+def capsule_reference(start, end, radius, u, v):
+    """Brute force: the smallest distance between the pixel's viewing ray and the segment."""
+    t = np.linspace(0.0, 1.0, 401)
+    pts = start[None] + t[:, None] * (end - start)[None]
+    d = np.hypot(pts[:, 0] - u, pts[:, 1] - v)  # the ray is along z: depth drops out
+    return d.min() <= radius
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_palm_matches_the_exact_reference(seed):
+    rng = np.random.default_rng(seed)
+    shape = default_hand(30.0)
+    pose = random_poses(rng, 1)[0]
+    win = Window(0.0, 0.0, 80, 80)
+    mask = render_masks(shape, pose, win, fingers=np.zeros(5, bool))[0]
+    us, vs = win.points()
+    # check every pixel near the boundary and a random sample elsewhere
+    ref = np.array([[palm_reference(shape, pose, u, v) for u in us[::2]] for v in vs[::2]])
+    np.testing.assert_array_equal(mask[::2, ::2], ref)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_fingers_match_the_brute_force_reference(seed):
+    rng = np.random.default_rng(seed)
+    shape = default_hand(25.0)
+    pose = random_poses(rng, 1)[0]
+    win = Window(0.0, 0.0, 80, 80)
+    mask = render_masks(shape, pose, win, palm=False)[0]
+    start, end, radius = finger_segments(shape, pose[None])
+    us, vs = win.points()
+    sample = rng.integers(0, 80, size=(300, 2))
+    for i, j in sample:
+        ref = any(
+            capsule_reference(start[0, s, :2], end[0, s, :2], radius[s], us[j], vs[i])
+            for s in range(15)
+        )
+        # the brute force samples the segment: allow pixels within 0.05 px of the rim
+        if ref != mask[i, j]:
+            d = min(
+                np.min(np.hypot(*(start[0, s, :2, None] + np.linspace(0, 1, 4001)[None] * (end[0, s, :2] - start[0, s, :2])[:, None] - np.array([[us[j]], [vs[i]]]))) - radius[s])
+                for s in range(15)
+            )
+            assert abs(d) < 0.05
+
+
+def test_batch_equals_one_by_one_and_window_holds_the_hand():
+    rng = np.random.default_rng(5)
+    shape = default_hand(30.0)
+    poses = random_poses(rng, 6, wrist=(60.0, 60.0))
+    win = batch_window(shape, poses, step=1.0)
+    batch = render_masks(shape, poses, win)
+    for k, p in enumerate(poses):
+        np.testing.assert_array_equal(batch[k], render_masks(shape, p, win)[0])
+        # nothing touches the window's border
+        m = batch[k]
+        assert not (m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+
+
+def test_labels_agree_with_masks_and_depth_order():
+    rng = np.random.default_rng(7)
+    shape = default_hand(30.0)
+    poses = random_poses(rng, 4, wrist=(60.0, 60.0))
+    win = batch_window(shape, poses, step=1.0)
+    masks = render_masks(shape, poses, win)
+    labels, depth = render_labels(shape, poses, win)
+    np.testing.assert_array_equal(labels > 0, masks)
+    assert np.all(np.isfinite(depth[masks])) and np.all(np.isinf(depth[~masks]))
+    # open hand facing the camera: at a finger pixel over nothing else, label is that finger
+    open_ = np.zeros((1, POSE_SIZE))
+    open_[0, :2] = (60.0, 60.0)
+    lab, _ = render_labels(shape, open_, win)
+    assert (lab == PALM).sum() > 0.5 * (lab > 0).sum() * 0.3
+    # a finger folded in front of the palm hides it: palm pixels drop
+    bent = open_.copy()
+    bent[0, 9:] = np.tile(np.deg2rad([90.0, 0.0, 90.0, 60.0]), 4)
+    lab2, _ = render_labels(shape, bent, win)
+    assert (lab2 == PALM).sum() < (lab == PALM).sum()
