@@ -53,7 +53,9 @@ def test_bone_lengths_do_not_depend_on_pose(seed):
 def test_rotations_are_proper():
     rng = np.random.default_rng(0)
     rot = palm_rotation(rng.uniform(-np.pi, np.pi, (50, 3)))
-    np.testing.assert_allclose(rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(rot), 1.0)
 
 

@@ -95,8 +95,18 @@ def test_fingers_match_the_brute_force_reference(seed):
         )
         # the brute force samples the segment: allow pixels within 0.05 px of the rim
         if ref != mask[i, j]:
+            t = np.linspace(0.0, 1.0, 4001)[None]
             d = min(
-                np.min(np.hypot(*(start[0, s, :2, None] + np.linspace(0, 1, 4001)[None] * (end[0, s, :2] - start[0, s, :2])[:, None] - np.array([[us[j]], [vs[i]]]))) - radius[s])
+                np.min(
+                    np.hypot(
+                        *(
+                            start[0, s, :2, None]
+                            + t * (end[0, s, :2] - start[0, s, :2])[:, None]
+                            - np.array([[us[j]], [vs[i]]])
+                        )
+                    )
+                    - radius[s]
+                )
                 for s in range(15)
             )
             assert abs(d) < 0.05

@@ -8,6 +8,9 @@ Subcommands
     ``summary.json`` and figures into DIR.
 ``artipose experiment NAME --out DIR [--seed N]`` / ``artipose experiment --list``
     The thesis' reproducible experiments; writes ``metrics.json`` and figures into DIR.
+``artipose simulate SCENARIO --out DIR [--seed N] [--frames T]`` / ``artipose simulate --list``
+    A synthetic hand sequence with ground truth (thesis sec. 2.8): noisy silhouettes
+    ``0000.png, 0001.png, ...`` and ``truth.json`` into DIR.
 
 Every bad input ends with one line ``artipose: error: <message>`` on stderr and exit
 code 2; nothing is written in that case. Progress bars go to stderr, summaries to stdout.
@@ -424,6 +427,43 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------
+# simulate
+# ----------------------------------------------------------------------------------------
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .handsim import DESCRIPTIONS, SCENARIOS
+
+    if args.list:
+        if args.scenario is not None:
+            raise CLIError("give either a SCENARIO or --list, not both")
+        width = max(len(name) for name in SCENARIOS)
+        for name in SCENARIOS:
+            print(f"{name:<{width}}  {DESCRIPTIONS[name]}")
+        return EXIT_OK
+    if args.scenario is None:
+        raise CLIError("expected a SCENARIO or --list; known: " + ", ".join(SCENARIOS))
+    if args.scenario not in SCENARIOS:
+        raise CLIError(f"unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}")
+    if args.out is None:
+        raise CLIError("the argument --out DIR is required to simulate a sequence")
+    out = _check_out(args.out)
+
+    from .handsim import make_hand_sequence, write_sequence
+
+    t0 = time.perf_counter()
+    seq = make_hand_sequence(args.scenario, seed=args.seed, frames=args.frames, progress=True)
+    write_sequence(seq, out, progress=True)
+    elapsed = time.perf_counter() - t0
+    w, h = seq.image_size
+    print(
+        f"simulate {seq.scenario} (seed {seq.seed}): {seq.frames} frames of {w}x{h} "
+        f"in {elapsed:.1f} s; wrote 0000.png..{seq.frames - 1:04d}.png and truth.json to {out}"
+    )
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------
 # the parser
 # ----------------------------------------------------------------------------------------
 
@@ -491,6 +531,29 @@ def _parser() -> argparse.ArgumentParser:
         help="random seed (default: the experiment's own)",
     )
     experiment.set_defaults(handler=_experiment)
+
+    simulate = sub.add_parser(
+        "simulate",
+        help="simulate a hand sequence with ground truth",
+        description="Simulate a right hand seen by a 320x240 camera at 10 frames/s (the "
+        "thesis' real experiments, sec. 2.8), with a hand that differs from the default model "
+        "and a noisy silhouette boundary. Writes 0000.png, 0001.png, ... (silhouettes) and "
+        "truth.json (shape, poses, keypoints) into DIR.",
+    )
+    simulate.add_argument("scenario", nargs="?", metavar="SCENARIO", help="see --list")
+    simulate.add_argument("--list", action="store_true", help="list the scenarios")
+    simulate.add_argument("--out", metavar="DIR", help="output folder")
+    simulate.add_argument(
+        "--seed", type=_seed, default=0, metavar="N", help="random seed (default 0)"
+    )
+    simulate.add_argument(
+        "--frames",
+        type=_positive_int,
+        default=None,
+        metavar="T",
+        help="number of frames (default: the scenario's own)",
+    )
+    simulate.set_defaults(handler=_simulate)
     return parser
 
 
@@ -504,7 +567,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_USAGE)
     if getattr(args, "handler", None) is None:
         print(
-            "artipose: error: expected a command: refine or experiment (see 'artipose --help')",
+            "artipose: error: expected a command: refine, experiment or simulate "
+            "(see 'artipose --help')",
             file=sys.stderr,
         )
         return EXIT_USAGE

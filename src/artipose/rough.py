@@ -1,0 +1,1224 @@
+"""Stage 1: rough hand pose from a silhouette sequence (thesis ch. 2, sec. 2.4-2.7).
+
+Per frame, for every prediction made from the hypotheses kept at the two previous frames
+(sec. 2.7), palm candidates are generated on an adaptively quantised grid (eq. 2.3) and
+visited in descending order of the motion prior (eq. 2.4, 2.12-2.13). A palm passes when
+every protrusion feature lies in the fingers' reach and its mean overhang length ``x_p``
+(eq. 2.5) is small (sec. 2.6.1). For each passing palm, protrusions are assigned to fingers
+(sec. 2.6.2, with the repair of the assignment), fingers with a feature are scored by
+``x_ft`` and ``x_fa`` (eq. 2.6-2.7) without any raster, fingers without one by their own
+mean overhang length (sec. 2.6.3). Part scores become likelihoods averaged over the
+quantisation cell (eq. 2.8-2.9) and the whole-hand posterior of eq. 2.11 ranks the
+candidates; the best ``B`` are kept with a pointer to the hypothesis they came from, and
+backtracking the stored tree gives the smoothed best path (fig. 2.30).
+
+Fingers 2-5 are searched with their three flexion joints at one shared angle (sec. 2.5.1);
+the thumb with its CMC pair and one shared angle for MCP and IP.
+
+Deviations, all documented where they happen: the palm's image translation is centred on
+the wrist found in the image (the thesis' arm/wrist feature) rather than on the linear
+prediction when a wrist was found; the ideal score ``x_p*`` of eq. 2.8 is taken linear
+across the cell with the value a full quantisation step produces, instead of rendering the
+neighbours; on the first frame the finger lengths are measured from the stretched fingers.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError
+
+from .hand import (
+    POSE_SIZE,
+    HandShape,
+    default_hand,
+    finger_chain,
+    finger_segments,
+    hand_points,
+    open_pose,
+    palm_plate,
+    palm_rotation,
+    pose_limits,
+)
+from .render import Window, _capsule_distance2, batch_window, render_masks
+from .silhouette import FeatureConfig, Features, Protrusion, SilhouetteError, extract_features
+
+__all__ = [
+    "TrackConfig",
+    "Hypothesis",
+    "FrameResult",
+    "Track",
+    "InitialisationError",
+    "initialise",
+    "mean_overhang",
+    "tip_axis_scores",
+    "cell_likelihood",
+    "area_rate",
+    "posterior",
+    "backtrack",
+    "RoughTracker",
+    "track_masks",
+]
+
+_LOG_TINY = -1e30
+
+
+class InitialisationError(ValueError):
+    """The first frame does not show the open-palm pose of sec. 2.4 (one-line reason)."""
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Settings of the rough tracker. Angles in radians, lengths in palm lengths ``C``
+    (the thesis' ``C_scale``) unless named ``_px``.
+
+    ``sigma_*`` are the per-frame standard deviations of ``Lambda_t`` (eq. 2.4): what a
+    parameter can change between two frames beyond the linear prediction.
+    """
+
+    beam: int = 5
+    side: str = "right"
+    palm_step_px: float = 3.0  # raster spacing of the palm search
+    finger_step_px: float = 2.0  # raster spacing of featureless fingers
+    sigma_wrist: float = 0.05
+    sigma_palm: tuple[float, float, float] = (0.07, 0.14, 0.09)  # phi, psi, chi
+    sigma_flex: float = 0.30
+    sigma_abd: float = 0.07
+    sigma_thumb: tuple[float, float, float] = (0.15, 0.12, 0.25)  # cmc flex, cmc abd, distal
+    neighbourhood: float = 2.5  # V: |theta - theta~| <= neighbourhood * sigma per parameter
+    area_step: float = 0.08  # S_c / C^2 (eq. 2.3)
+    max_step: float = 0.25  # Delta theta_max of the fingers
+    max_palm_step: float = 0.1  # Delta theta_max of the palm's orientation
+    min_step: float = 0.03
+    min_palm_step: float = 0.05
+    translation_step: float = 0.05  # C
+    # scores: sigma_n of eq. 2.8 and the acceptance thresholds of sec. 2.6
+    sigma_xp: float = 0.02
+    max_xp: float = 0.16
+    sigma_xft: float = 0.07
+    max_xft: float = 0.35
+    sigma_xfa: float = 0.05
+    max_xfa: float = 0.2
+    sigma_xo: float = 0.04  # featureless finger overhang
+    max_xo: float = 0.25
+    max_outside: float = 0.25  # fraction of a hidden distal part allowed outside
+    # search control (sec. 2.5.3): stop after enough good palms or when the prior is low
+    good_palms: int = 6
+    chunk: int = 96
+    max_palms: int = 768
+    palm_margin: float = 1.0
+    prior_floor: float = 1e-4
+    max_predictions: int = 8
+    finger_choices: int = 2
+    reach_margin: float = 0.15
+    whole_hand: bool = True  # add the whole-hand agreement x_h, x_u (beyond the thesis)
+    sigma_xh: float = 0.04
+    sigma_xu: float = 0.04
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+
+    def __post_init__(self) -> None:
+        if self.beam < 1:
+            raise ValueError(f"beam must be >= 1, got {self.beam}")
+        if self.side not in ("right", "left"):
+            raise ValueError(f"side must be 'right' or 'left', got {self.side!r}")
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One kept candidate: pose (25,), posterior ``P(theta_j | x)`` (eq. 2.11), the index
+    of the hypothesis at the previous frame it was predicted from (None at a start), and
+    the part scores and feature assignment (finger -> protrusion index or -1)."""
+
+    pose: NDArray[np.float64]
+    posterior: float
+    parent: int | None
+    scores: dict[str, float]
+    assignment: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """The beam at one frame; ``status`` is 'ok', 'initialised', 'no hand' or 'unreadable'."""
+
+    index: int
+    status: str
+    hypotheses: tuple[Hypothesis, ...]
+    candidates: int  # candidates rendered or scored at this frame
+    seconds: float
+    note: str = ""
+    features: Features | None = None
+
+
+@dataclass(frozen=True)
+class Track:
+    """A whole sequence: per-frame beams, the hand shape used and the smoothed best path
+    (``best[k]`` indexes ``frames[k].hypotheses``, -1 where the frame has none)."""
+
+    frames: tuple[FrameResult, ...]
+    shape: HandShape | None
+    best: tuple[int, ...]
+
+
+# ---------------------------------------------------------------------------------------
+# Part scores (sec. 2.6) — pure functions on arrays
+# ---------------------------------------------------------------------------------------
+
+
+def sample_mask(mask: NDArray[np.bool_], window: Window) -> NDArray[np.bool_]:
+    """The silhouette at the window's pixel centres (nearest pixel; outside = False)."""
+    u, v = window.points()
+    cols = np.rint(u).astype(int)
+    rows = np.rint(v).astype(int)
+    okc = (cols >= 0) & (cols < mask.shape[1])
+    okr = (rows >= 0) & (rows < mask.shape[0])
+    out = np.zeros((len(rows), len(cols)), bool)
+    out[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
+    return out
+
+
+def mean_overhang(
+    model: NDArray[np.bool_], silhouette: NDArray[np.bool_], c_scale: float, step: float = 1.0
+) -> NDArray[np.float64]:
+    """Mean overhang length ``x_p`` (eq. 2.5) of model silhouettes (N, H, W) on one input
+    silhouette (H, W) sampled on the same grid of spacing ``step`` px.
+
+    ``sum_i S_p(i)`` is the area of ``model & ~silhouette``; ``sum_i L_p(i)`` the number of
+    those pixels 4-adjacent to the silhouette (the regions' contact length). Only the sums
+    enter eq. 2.5, so the regions need not be labelled. No overhang gives 0; overhang with
+    no contact (a model apart from the silhouette) gives ``inf``.
+    """
+    outside = ~silhouette
+    near = outside & ndimage.binary_dilation(silhouette)
+    over = model & outside
+    area = over.sum(axis=(-2, -1)) * step * step
+    contact = (model & near).sum(axis=(-2, -1)) * step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.where(area > 0, area / (c_scale * contact), 0.0)
+    return np.where((area > 0) & (contact == 0), np.inf, x)
+
+
+def _along(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points at arc lengths ``s`` (G, M) along polylines ``points`` (G, J, 2)."""
+    seg = np.diff(points, axis=1)
+    seglen = np.linalg.norm(seg, axis=-1)  # (G, J-1)
+    cum = np.concatenate([np.zeros((len(points), 1)), np.cumsum(seglen, axis=1)], axis=1)
+    idx = (cum[:, None, 1:-1] <= s[..., None]).sum(-1)  # segment index (G, M)
+    g = np.arange(len(points))[:, None]
+    t = (s - cum[g, idx]) / np.maximum(seglen[g, idx], 1e-12)
+    t = np.clip(t, 0.0, 1.0)[..., None]
+    return points[g, idx] + t * seg[g, idx]
+
+
+def tip_axis_scores(
+    joints: NDArray[np.float64],
+    feature: Protrusion,
+    c_scale: float,
+    radius: float = 0.0,
+    samples: int = 12,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """``x_ft`` (eq. 2.6) and ``x_fa`` (eq. 2.7) of finger candidates against one feature.
+
+    ``joints`` (G, 4, 2): projected base, two joints and tip of each candidate. The
+    feature's tip-side end is matched to the model's tip or either joint (fig. 2.19); the
+    model is shifted by that offset and the central axes are compared at equal arc length
+    from the matched point over the shorter of the two lengths. Returns ``x_ft`` and
+    ``x_fa`` in palm lengths for each of the 3 matches (G, 3) and the matched joint index
+    (3,) = (3, 2, 1).
+
+    The silhouette's extremity lies one finger ``radius`` (px) beyond the joint centre, so
+    the feature's tip-side end is pulled back by ``radius`` along its axis before matching.
+    """
+    g = len(joints)
+    tip, axis_pts = _pull_back(feature, radius)
+    feat = axis_pts[None]  # (1, K, 2)
+    flen = float(np.linalg.norm(np.diff(axis_pts, axis=0), axis=1).sum())
+    x_ft = np.empty((g, 3))
+    x_fa = np.empty((g, 3))
+    matches = np.array([3, 2, 1])
+    for c, m in enumerate(matches):
+        offset = tip[None] - joints[:, m]
+        x_ft[:, c] = np.linalg.norm(offset, axis=1) / c_scale
+        model = joints[:, m::-1] + offset[:, None]  # from the matched point to the base
+        mlen = np.linalg.norm(np.diff(model, axis=1), axis=-1).sum(axis=1)
+        length = np.minimum(mlen, flen)
+        s = length[:, None] * np.linspace(0.0, 1.0, samples)[None]
+        pm = _along(model, s)
+        pf = _along(np.broadcast_to(feat, (g, *feat.shape[1:])), s)
+        x_fa[:, c] = np.linalg.norm(pm - pf, axis=-1).mean(axis=1) / c_scale
+    return x_ft, x_fa, matches
+
+
+def _pull_back(
+    feature: Protrusion, radius: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The feature's tip moved ``radius`` px back along its axis, and the axis from there."""
+    axis = np.asarray(feature.axis, float)
+    tip = np.asarray(feature.tip, float)
+    if radius <= 0 or len(axis) < 2:
+        return tip, np.vstack([tip, axis]) if len(axis) < 2 else axis
+    d = np.linalg.norm(axis - tip, axis=1)
+    far = np.flatnonzero(d > radius)
+    if far.size == 0:
+        return axis[-1], axis[-1:].repeat(2, axis=0)
+    ref = axis[far[0]]
+    direction = (tip - ref) / max(float(np.linalg.norm(tip - ref)), 1e-9)
+    new_tip = tip - radius * direction
+    return new_tip, np.vstack([new_tip, axis[far]])
+
+
+def cell_likelihood(
+    x: NDArray[np.float64], x_star: NDArray[np.float64], sigma: float
+) -> NDArray[np.float64]:
+    """Log of eq. 2.9: ``N(x; x*(theta), sigma^2)`` (eq. 2.8) averaged over samples of the
+    quantisation cell. ``x`` (...,), ``x_star`` (..., S) the ideal scores at S points of
+    the cell; returns (...,) log densities."""
+    z = (np.asarray(x)[..., None] - x_star) / sigma
+    logs = -0.5 * z * z - np.log(sigma * np.sqrt(2 * np.pi))
+    top = logs.max(axis=-1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    return np.log(np.exp(logs - top).mean(axis=-1)) + top[..., 0]
+
+
+def area_rate(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    ds: NDArray[np.float64],
+    axis: NDArray[np.float64],
+    centre: NDArray[np.float64],
+) -> float:
+    """``D`` of eq. 2.3: the rate of change of the projected area (px^2/rad) when the part
+    whose projected contour is sampled at 3-D ``points`` (M, 3), with 2-D outward
+    ``normals`` (M, 2) and arc elements ``ds`` (M,), turns about the unit ``axis`` through
+    ``centre``: ``D = sum |[axis x (r - c)]_xy . n| ds``."""
+    vel = np.cross(axis, points - centre)[:, :2]
+    return float(np.abs((vel * normals).sum(axis=1)) @ ds)
+
+
+def posterior(log_prior: NDArray[np.float64], log_lik: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Eq. 2.11: ``P_b prod p(x_n|theta_j)`` normalised over the candidates (log inputs)."""
+    a = np.asarray(log_prior, float) + np.asarray(log_lik, float)
+    if a.size == 0:
+        return a
+    top = a.max()
+    if not np.isfinite(top):
+        return np.full_like(a, 1.0 / a.size)
+    w = np.exp(a - top)
+    return w / w.sum()
+
+
+def backtrack(parents: Sequence[Sequence[int | None]], last: int) -> list[int]:
+    """Follow parent pointers back from hypothesis ``last`` of the final frame.
+
+    ``parents[k][j]`` is the parent (index into frame ``k-1``) of hypothesis ``j`` at frame
+    ``k``, or None where a track (re)starts. Frames before a restart keep their own best
+    path, found by backtracking from their best (index 0) hypothesis. Returns one index per
+    frame (-1 for frames with no hypothesis).
+    """
+    n = len(parents)
+    path = [-1] * n
+    k, j = n - 1, last
+    while k >= 0:
+        if not parents[k]:
+            path[k] = -1
+            k -= 1
+            j = 0
+            continue
+        if j is None or j < 0 or j >= len(parents[k]):
+            j = 0
+        path[k] = j
+        j = parents[k][j]
+        k -= 1
+        if j is None:
+            j = 0
+    return path
+
+
+# ---------------------------------------------------------------------------------------
+# Geometry helpers for the search
+# ---------------------------------------------------------------------------------------
+
+
+def _palm_contour(shape: HandShape, pose: NDArray[np.float64]):
+    """3-D points, 2-D outward normals and arc elements sampling the projected palm."""
+    verts = palm_plate(shape, pose[None])[0].reshape(-1, 3)
+    try:
+        hull = ConvexHull(verts[:, :2])
+        order = hull.vertices
+    except QhullError:
+        order = np.arange(len(verts))
+    ring = verts[order]
+    a, b = ring, np.roll(ring, -1, axis=0)
+    t = (np.arange(4) + 0.5) / 4
+    pts = (a[:, None] * (1 - t[:, None]) + b[:, None] * t[:, None]).reshape(-1, 3)
+    edge = (b - a)[:, :2]
+    length = np.linalg.norm(edge, axis=1)
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.maximum(length, 1e-12)[:, None]
+    centre = ring[:, :2].mean(axis=0)
+    flip = ((a[:, :2] - centre) * normal).sum(axis=1) < 0
+    normal[flip] *= -1
+    return pts, np.repeat(normal, 4, axis=0), np.repeat(length / 4, 4)
+
+
+def _finger_contour(shape: HandShape, pose: NDArray[np.float64], finger: int, first: int):
+    """Contour samples of the phalanges ``first..2`` of ``finger`` (two sides of each capsule)."""
+    start, end, radius = finger_segments(shape, pose[None])
+    pts, nrm, ds = [], [], []
+    for s in range(first, 3):
+        i = 3 * finger + s
+        a, b = start[0, i], end[0, i]
+        d = (b - a)[:2]
+        length = float(np.linalg.norm(d))
+        if length < 1e-9:
+            continue
+        d = d / length
+        n = np.array([d[1], -d[0]])
+        t = (np.arange(5) + 0.5) / 5
+        axis_pts = a[None] + t[:, None] * (b - a)[None]
+        for sign in (1.0, -1.0):
+            off = np.zeros(3)
+            off[:2] = sign * radius[i] * n
+            pts.append(axis_pts + off)
+            nrm.append(np.tile(sign * n, (5, 1)))
+            ds.append(np.full(5, length / 5))
+    if not pts:
+        return np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0)
+    return np.concatenate(pts), np.concatenate(nrm), np.concatenate(ds)
+
+
+def _finger_axes(shape: HandShape, pose: NDArray[np.float64], finger: int):
+    """Flexion axis and joint positions (camera frame) of one finger, for eq. 2.3."""
+    pts = hand_points(shape, pose)[finger]  # (4, 3)
+    rot = palm_rotation(pose[2:5])
+    frame = rot @ shape.finger_frames[finger]
+    if shape.side == "left":
+        frame = rot @ (np.diag([-1.0, 1.0, 1.0]) @ shape.finger_frames[finger])
+    return frame, pts
+
+
+def _steps(shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig) -> NDArray[np.float64]:
+    """Adaptive quantisation steps (25,) at ``pose`` (eq. 2.3): ``S_c / D`` capped."""
+    c = shape.palm_length
+    s_c = cfg.area_step * c * c
+    steps = np.full(POSE_SIZE, cfg.max_step)
+    steps[:2] = cfg.translation_step * c
+    pts, nrm, ds = _palm_contour(shape, pose)
+    rot = palm_rotation(pose[2:5])
+    wrist = np.array([pose[0], pose[1], 0.0])
+    for k, axis in enumerate((np.array([0.0, 0.0, 1.0]), rot[:, 1], rot[:, 0])):
+        d = area_rate(pts, nrm, ds, axis, wrist)
+        # the fingers turn with the palm: add their contour's rate
+        for f in range(5):
+            fp, fn, fd = _finger_contour(shape, pose, f, 0)
+            d += area_rate(fp, fn, fd, axis, wrist)
+        steps[2 + k] = s_c / max(d, 1e-9)
+    for f in range(5):
+        frame, joints = _finger_axes(shape, pose, f)
+        d_flex = 0.0
+        for j in range(3):
+            fp, fn, fd = _finger_contour(shape, pose, f, j)
+            d_flex += area_rate(fp, fn, fd, frame[:, 0], joints[j])
+        fp, fn, fd = _finger_contour(shape, pose, f, 0)
+        d_abd = area_rate(fp, fn, fd, frame[:, 2], joints[0])
+        base = 5 + 4 * f
+        steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
+        steps[base + 1] = s_c / max(d_abd, 1e-9)
+    upper = np.r_[np.inf, np.inf, np.full(3, cfg.max_palm_step), np.full(20, cfg.max_step)]
+    lower = np.r_[0.0, 0.0, np.full(3, cfg.min_palm_step), np.full(20, cfg.min_step)]
+    return np.clip(steps, lower, upper)
+
+
+def _sigmas(shape: HandShape, cfg: TrackConfig) -> NDArray[np.float64]:
+    """Per-parameter standard deviations of Lambda_t (25,)."""
+    s = np.empty(POSE_SIZE)
+    s[:2] = cfg.sigma_wrist * shape.palm_length
+    s[2:5] = cfg.sigma_palm
+    for f in range(5):
+        b = 5 + 4 * f
+        if f == 0:
+            s[b], s[b + 1], s[b + 2], s[b + 3] = (
+                cfg.sigma_thumb[0],
+                cfg.sigma_thumb[1],
+                cfg.sigma_thumb[2],
+                cfg.sigma_thumb[2],
+            )
+        else:
+            s[b], s[b + 1], s[b + 2], s[b + 3] = (
+                cfg.sigma_flex,
+                cfg.sigma_abd,
+                cfg.sigma_flex,
+                cfg.sigma_flex,
+            )
+    return s
+
+
+def _grid(centre: float, step: float, half_width: float, lo: float, hi: float):
+    k = int(np.floor(half_width / step + 1e-9))
+    vals = centre + step * np.arange(-k, k + 1)
+    vals = vals[(vals >= lo) & (vals <= hi)]
+    if vals.size == 0:
+        vals = np.array([np.clip(centre, lo, hi)])
+    return vals
+
+
+# ---------------------------------------------------------------------------------------
+# Initialisation (sec. 2.4)
+# ---------------------------------------------------------------------------------------
+
+
+def _order_protrusions(features: Features, wrist: NDArray[np.float64]) -> list[int]:
+    """Protrusion indices sorted by the angle of their palm-side end around the wrist."""
+    up = -features.arm_direction if features.arm_direction is not None else np.array([0, -1.0])
+    ang = []
+    for p in features.protrusions:
+        d = p.base - wrist
+        ang.append(np.arctan2(up[0] * d[1] - up[1] * d[0], up @ d))
+    return list(np.argsort(ang))
+
+
+def initialise(
+    features: Features,
+    mask: NDArray[np.bool_],
+    side: str = "right",
+    base: HandShape | None = None,
+) -> tuple[HandShape, NDArray[np.float64], tuple[int, ...]]:
+    """Fit the default hand to the first frame's open palm (sec. 2.4).
+
+    The thumb is the end protrusion with the larger gap to its neighbour at the palm-side
+    ends; the palm's in-plane rotation comes from the wrist and the centroid of the other
+    four protrusions' palm-side ends; ``C_scale`` from the palm axis, calibrated once on the
+    model's own rendering; then wrist, rotation and scale are refined by silhouette overlap
+    and each finger's length is measured from its stretched protrusion.
+    Returns the hand shape (px), the pose (25,) and the protrusion index per finger.
+    """
+    if features.wrist is None:
+        raise InitialisationError("no wrist found (the arm must enter from an image border)")
+    if len(features.protrusions) != 5:
+        raise InitialisationError(
+            f"expected the open palm with 5 stretched fingers, found {len(features.protrusions)}"
+        )
+    base = base or default_hand(100.0, side)  # type: ignore[arg-type]
+    wrist = features.wrist.astype(float)
+    order = _order_protrusions(features, wrist)
+    bases = np.array([features.protrusions[i].base for i in order])
+    gap_first = np.linalg.norm(bases[0] - bases[1])
+    gap_last = np.linalg.norm(bases[-1] - bases[-2])
+    fingers = order if gap_first > gap_last else order[::-1]  # thumb first
+    # For a right hand with the palm to the camera and fingers up, the thumb is on the
+    # image right: going from the thumb, the angle around the wrist decreases.
+    up = -features.arm_direction if features.arm_direction is not None else np.array([0, -1.0])
+    tb = features.protrusions[fingers[0]].base - wrist
+    thumb_right = (up[0] * tb[1] - up[1] * tb[0]) > 0  # image right of the palm axis
+    if thumb_right != (side == "right"):
+        raise InitialisationError(
+            f"the thumb is on the wrong side for a {side} hand with the palm to the camera"
+        )
+    centroid = np.mean([features.protrusions[i].base for i in fingers[1:]], axis=0)
+    axis = centroid - wrist
+    # calibrate: the same measurement on the model's own open-palm rendering
+    cal_pose = open_pose((0.0, 0.0))
+    phi = float(np.arctan2(axis[0], -axis[1]))
+    ratio = _palm_axis_ratio(base, side)
+    c_scale = float(np.linalg.norm(axis)) / ratio
+    shape = base.scaled(c_scale / base.palm_length)
+    pose = open_pose(wrist, phi)
+    del cal_pose
+    shape, pose = _fit_overlap(shape, pose, mask)
+    # finger lengths from the stretched fingers
+    pts = hand_points(shape, pose)
+    factors = np.ones((5, 3))
+    for f, idx in enumerate(fingers):
+        tip = features.protrusions[idx].tip
+        model_len = np.linalg.norm(pts[f, 3, :2] - pts[f, 0, :2])
+        seen = np.linalg.norm(tip - pts[f, 0, :2])
+        factors[f] = np.clip(seen / max(model_len, 1e-9), 0.75, 1.3)
+    shape = shape.with_phalanges(factors)
+    assignment = tuple(int(i) for i in fingers)
+    return shape, pose, assignment
+
+
+def _palm_axis_ratio(base: HandShape, side: str) -> float:
+    """Apparent palm axis (wrist to centroid of the 4 finger cut points) / palm length,
+    measured on the model's own open-palm silhouette."""
+    shape = base.scaled(60.0 / base.palm_length)
+    pose = open_pose((160.0, 200.0))
+    from .render import image_window
+
+    mask = render_masks(shape, pose, image_window(320, 240), forearm=200.0)[0]
+    feats = extract_features(mask)
+    if feats.wrist is None or len(feats.protrusions) != 5:
+        return 1.0
+    order = _order_protrusions(feats, feats.wrist)
+    bases = np.array([feats.protrusions[i].base for i in order])
+    first = np.linalg.norm(bases[0] - bases[1]) > np.linalg.norm(bases[-1] - bases[-2])
+    fingers = order[1:] if first else order[:-1]
+    centroid = np.mean([feats.protrusions[i].base for i in fingers], axis=0)
+    return float(np.linalg.norm(centroid - feats.wrist)) / shape.palm_length
+
+
+def _fit_overlap(
+    shape: HandShape, pose: NDArray[np.float64], mask: NDArray[np.bool_]
+) -> tuple[HandShape, NDArray[np.float64]]:
+    """Coordinate search on wrist, in-plane rotation and scale maximising the IoU of the
+    rendered open hand (palm and fingers) with the silhouette."""
+    best_shape, best_pose = shape, pose.copy()
+
+    def iou(sh: HandShape, poses: NDArray[np.float64]) -> NDArray[np.float64]:
+        win = batch_window(sh, poses, step=2.0)
+        model = render_masks(sh, poses, win, forearm=0.6 * sh.palm_length)
+        sil = sample_mask(mask, win)
+        inter = (model & sil).sum(axis=(1, 2))
+        union = (model | sil).sum(axis=(1, 2))
+        return inter / np.maximum(union, 1)
+
+    # pattern search: keep a step while it improves, halve it when it does not
+    steps = np.array([0.06 * shape.palm_length, 0.06 * shape.palm_length, 0.06, 0.05])
+    best = iou(best_shape, best_pose[None])[0]
+    for _ in range(14):
+        cand_poses, cand_scales = [], []
+        for k in range(4):
+            for sign in (-1.0, 1.0):
+                p = best_pose.copy()
+                sc = 1.0
+                if k < 3:
+                    p[k] += sign * steps[k]
+                else:
+                    sc = 1.0 + sign * steps[3]
+                cand_poses.append(p)
+                cand_scales.append(sc)
+        scores = [
+            iou(best_shape.scaled(sc), p[None])[0]
+            for p, sc in zip(cand_poses, cand_scales, strict=True)
+        ]
+        i = int(np.argmax(scores))
+        if scores[i] > best + 1e-6:
+            best = scores[i]
+            best_pose = cand_poses[i]
+            best_shape = best_shape.scaled(cand_scales[i])
+        else:
+            steps = steps / 2
+    return best_shape, best_pose
+
+
+# ---------------------------------------------------------------------------------------
+# The search (sec. 2.5-2.7)
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Prediction:
+    pose: NDArray[np.float64]  # theta~_i (25,)
+    log_pf: float  # log P_f (eq. 2.13)
+    parent: int  # hypothesis index at k-1
+    last: NDArray[np.float64]  # that hypothesis' pose (25,)
+
+
+@dataclass
+class _FingerPick:
+    params: NDArray[np.float64]  # (4,) the finger's angles
+    log_lik: float
+    log_prior: float
+    scores: dict[str, float]
+    feature: int  # protrusion index or -1
+
+
+class RoughTracker:
+    """The stage-1 driver: call :meth:`step` once per frame; the kept beams and parent
+    pointers form the tree that :meth:`result` backtracks."""
+
+    def __init__(self, config: TrackConfig | None = None, base: HandShape | None = None):
+        self.config = config or TrackConfig()
+        self.base = base or default_hand(100.0, self.config.side)  # type: ignore[arg-type]
+        self.shape: HandShape | None = None
+        self.frames: list[FrameResult] = []
+        self._history: list[tuple[Hypothesis, ...]] = []  # beams since the last (re)start
+        self._limits = pose_limits()
+        self._sigma: NDArray[np.float64] | None = None
+        self._last_wrist: NDArray[np.float64] | None = None
+
+    # -- public -------------------------------------------------------------------------
+    def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
+        """Process one frame's silhouette (None with ``error`` for an unreadable frame)."""
+        t0 = time.perf_counter()
+        index = len(self.frames)
+        if mask is None:
+            return self._record(FrameResult(index, "unreadable", (), 0, 0.0, error or ""))
+        try:
+            feats = extract_features(mask, self._last_wrist, self.config.features)
+        except SilhouetteError as err:
+            self._history = [] if len(self._gap_frames()) >= 2 else self._history
+            res = FrameResult(index, "no hand", (), 0, time.perf_counter() - t0, str(err))
+            return self._record(res)
+        if self.shape is None or not self._history:
+            return self._start(index, feats, mask, t0)
+        hyps, count, note = self._search(feats, mask)
+        if not hyps:
+            # nothing explains the frame: try a re-initialisation on an open palm
+            try:
+                return self._start(index, feats, mask, t0, note="lost: re-initialised")
+            except InitialisationError:
+                res = FrameResult(index, "lost", (), count, time.perf_counter() - t0, note, feats)
+                self._history = []
+                return self._record(res)
+        if feats.wrist is not None:
+            self._last_wrist = feats.wrist
+        res = FrameResult(index, "ok", hyps, count, time.perf_counter() - t0, note, feats)
+        self._history.append(hyps)
+        return self._record(res)
+
+    def result(self) -> Track:
+        """The frames so far and the smoothed best path (fig. 2.30)."""
+        parents = [[h.parent for h in fr.hypotheses] for fr in self.frames]
+        best = backtrack(parents, 0) if self.frames else []
+        return Track(tuple(self.frames), self.shape, tuple(best))
+
+    # -- internals ----------------------------------------------------------------------
+    def _record(self, res: FrameResult) -> FrameResult:
+        self.frames.append(res)
+        return res
+
+    def _gap_frames(self) -> list[FrameResult]:
+        gap = []
+        for fr in reversed(self.frames):
+            if fr.hypotheses:
+                break
+            gap.append(fr)
+        return gap
+
+    def _start(self, index, feats, mask, t0, note: str = "") -> FrameResult:
+        try:
+            shape, pose, assignment = initialise(feats, mask, self.config.side, self.base)
+        except InitialisationError as err:
+            if note:
+                raise
+            res = FrameResult(
+                index, "waiting", (), 0, time.perf_counter() - t0, f"not initialised: {err}", feats
+            )
+            return self._record(res)
+        if self.shape is None:
+            self.shape = shape
+            self._sigma = _sigmas(shape, self.config)
+        hyp = Hypothesis(pose, 1.0, None, {}, assignment)
+        # refine the initial pose with one search around it (no motion yet)
+        self._history = [(hyp,)]
+        hyps, count, _ = self._search(feats, mask, restart=True)
+        if not hyps:
+            hyps = (hyp,)
+        hyps = tuple(replace(h, parent=None) for h in hyps)
+        self._history = [hyps]
+        self._last_wrist = feats.wrist
+        status = "initialised"
+        res = FrameResult(
+            index, status, hyps, count, time.perf_counter() - t0, note or status, feats
+        )
+        return self._record(res)
+
+    def _predictions(self) -> list[_Prediction]:
+        """Linear predictions from consistent pairs (k-2, k-1) (sec. 2.7)."""
+        cfg = self.config
+        last = self._history[-1]
+        prev = self._history[-2] if len(self._history) >= 2 else None
+        sig = self._sigma
+        out: list[_Prediction] = []
+        for j, h1 in enumerate(last):
+            if prev is None:
+                out.append(_Prediction(h1.pose.copy(), float(np.log(h1.posterior)), j, h1.pose))
+                continue
+            for h2 in prev:
+                d = (h1.pose - h2.pose) / sig
+                if np.any(np.abs(d) > cfg.neighbourhood * 1.5):
+                    continue  # k-1 not in the neighbourhood of k-2
+                pred = np.clip(2 * h1.pose - h2.pose, self._limits[:, 0], self._limits[:, 1])
+                lp = float(np.log(h1.posterior) + np.log(h2.posterior))
+                out.append(_Prediction(pred, lp, j, h1.pose))
+            if not any(p.parent == j for p in out):
+                out.append(
+                    _Prediction(h1.pose.copy(), float(np.log(h1.posterior)) - 3.0, j, h1.pose)
+                )
+        # merge near-duplicates, keep the most probable
+        out.sort(key=lambda p: -p.log_pf)
+        kept: list[_Prediction] = []
+        for p in out:
+            dup = False
+            for i, q in enumerate(kept):
+                if np.all(np.abs(p.pose - q.pose) < 0.5 * sig):
+                    kept[i] = replace(q, log_pf=float(np.logaddexp(q.log_pf, p.log_pf)))
+                    dup = True
+                    break
+            if not dup:
+                kept.append(p)
+        kept = kept[: cfg.max_predictions]
+        total = np.logaddexp.reduce([p.log_pf for p in kept])
+        return [replace(p, log_pf=p.log_pf - total) for p in kept]
+
+    def _log_prior(
+        self, poses: NDArray[np.float64], preds: list[_Prediction], dims: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Mixture prior of eq. 2.13 over parameters ``dims`` and the best prediction."""
+        sig = self._sigma[dims]
+        vlim = self.config.neighbourhood
+        terms = np.empty((len(preds), len(poses)))
+        for i, p in enumerate(preds):
+            z = (poses[:, dims] - p.pose[dims]) / sig
+            inside = np.all(np.abs(z) <= vlim + 1e-9, axis=1)
+            terms[i] = np.where(inside, p.log_pf - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+        return np.logaddexp.reduce(terms, axis=0), np.argmax(terms, axis=0)
+
+    def _search(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
+        cfg, shape = self.config, self.shape
+        assert shape is not None and self._sigma is not None
+        c = shape.palm_length
+        preds = self._predictions()
+        sig = self._sigma.copy()
+        if restart:
+            self._sigma = sig * np.r_[2.0, 2.0, 1.0, 1.0, 1.0, np.ones(20)]
+        count = 0
+        # ---- palm candidates ----------------------------------------------------------
+        palm_dims = np.arange(5)
+        cands = []
+        steps_by_pred = []
+        for p in preds:
+            steps = _steps(shape, p.pose, cfg)
+            steps_by_pred.append(steps)
+            centre = p.pose.copy()
+            if feats.wrist is not None and self._last_wrist is not None and not restart:
+                # the wrist moves as the observed wrist does (see module docstring)
+                centre[:2] = p.last[:2] + (feats.wrist - self._last_wrist)
+            axes = []
+            for k in range(5):
+                half = cfg.neighbourhood * self._sigma[k]
+                if k < 2:
+                    half = min(half, steps[k])  # +-1 step around the observed wrist
+                axes.append(_grid(centre[k], steps[k], half, *self._limits[k]))
+            mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 5)
+            block = np.tile(p.pose, (len(mesh), 1))
+            block[:, :5] = mesh
+            cands.append(block)
+        palms = np.concatenate(cands)
+        lp_palm, gen = self._log_prior(palms, preds, palm_dims)
+        keep = lp_palm > _LOG_TINY / 2
+        palms, lp_palm, gen = palms[keep], lp_palm[keep], gen[keep]
+        order = np.argsort(-lp_palm)
+        palms, lp_palm, gen = palms[order], lp_palm[order], gen[order]
+        # Visit palms in descending prior (sec. 2.5.3). The likelihood of x_p is bounded by
+        # its value at x_p = 0, so once the prior of the next chunk plus that bound falls
+        # below the good_palms-th best score found, no later palm can enter the ranking:
+        # the search stops there (or at max_palms, or at the prior floor).
+        stars = np.linspace(0.0, cfg.area_step / 4, 5)  # x_p* across the cell
+        bound = float(cell_likelihood(np.array(0.0), stars, cfg.sigma_xp))
+        good: list[tuple[NDArray[np.float64], float, float, int, float]] = []
+        start = 0
+        top = lp_palm[0] if len(lp_palm) else 0.0
+        while start < len(palms) and start < cfg.max_palms:
+            if lp_palm[start] < top + np.log(cfg.prior_floor):
+                break
+            if len(good) >= cfg.good_palms:
+                kth = sorted(g[4] for g in good)[-cfg.good_palms]
+                if lp_palm[start] + bound < kth - cfg.palm_margin:
+                    break
+            chunk = slice(start, start + cfg.chunk)
+            batch = palms[chunk]
+            ok = self._reach(batch, feats)
+            xp = np.full(len(batch), np.inf)
+            if ok.any():
+                win = batch_window(shape, batch[ok], step=cfg.palm_step_px)
+                model = render_masks(shape, batch[ok], win, fingers=np.zeros(5, bool))
+                sil = sample_mask(mask, win)
+                xp[ok] = mean_overhang(model, sil, c, cfg.palm_step_px)
+                count += int(ok.sum())
+            lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
+            for i in np.flatnonzero(xp <= cfg.max_xp):
+                lp_i = float(lp_palm[start + i])
+                good.append((batch[i], lp_i, float(xp[i]), int(gen[start + i]), lp_i + lik[i]))
+            start += cfg.chunk
+        if not good:
+            self._sigma = sig
+            return (), count, "no palm candidate fits"
+        good.sort(key=lambda g: -g[4])
+        ranked = []
+        for g in good:  # the best palms, without near-duplicates
+            if any(
+                np.all(np.abs(g[0][:5] - r[0][:5]) < 0.5 * steps_by_pred[g[3]][:5]) for r in ranked
+            ):
+                continue
+            ranked.append(g)
+            if len(ranked) == cfg.good_palms:
+                break
+        # ---- fingers for all ranked palms at once ------------------------------------
+        palm_arr = np.array([g[0] for g in ranked])
+        palm_gen = [g[3] for g in ranked]
+        found, n = self._hands(palm_arr, palm_gen, preds, steps_by_pred, feats, mask)
+        count += n
+        hands = []
+        for p_i, pose, lik, scores, assign in found:
+            xp = ranked[p_i][2]
+            lik += float(cell_likelihood(np.array(xp), stars, cfg.sigma_xp))
+            hands.append((pose, lik, {"x_p": xp, **scores}, assign, preds[palm_gen[p_i]].parent))
+        if not hands:
+            self._sigma = sig
+            return (), count, "no finger assignment explains the features"
+        poses = np.array([h[0] for h in hands])
+        lp, gi = self._log_prior(poses, preds, np.arange(POSE_SIZE))
+        lik = np.array([h[1] for h in hands])
+        if cfg.whole_hand:
+            xh, xu = self._whole_hand(poses, mask)
+            count += len(poses)
+            zero = np.zeros((1,))
+            lik = (
+                lik
+                + cell_likelihood(xh, zero, cfg.sigma_xh)
+                + cell_likelihood(xu, zero, cfg.sigma_xu)
+            )
+            for h, a, b in zip(hands, xh, xu, strict=True):
+                h[2]["x_h"], h[2]["x_u"] = float(a), float(b)
+        post = posterior(lp, lik)
+        order = np.argsort(-post)
+        kept: list[Hypothesis] = []
+        for i in order:
+            if post[i] <= 0:
+                break
+            if any(
+                np.all(np.abs(poses[i] - h.pose) < 0.75 * self._steps_cache(h.pose)) for h in kept
+            ):
+                continue
+            parent = preds[gi[i]].parent if lp[i] > _LOG_TINY / 2 else hands[i][4]
+            kept.append(Hypothesis(poses[i], float(post[i]), int(parent), hands[i][2], hands[i][3]))
+            if len(kept) == cfg.beam:
+                break
+        total = sum(h.posterior for h in kept)
+        kept = [replace(h, posterior=h.posterior / total) for h in kept]
+        self._sigma = sig
+        return tuple(kept), count, ""
+
+    def _steps_cache(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+        s = np.full(POSE_SIZE, 0.06)
+        s[:2] = 0.03 * self.shape.palm_length
+        return s
+
+    def _whole_hand(self, poses, mask):
+        """Whole-hand agreement (beyond the thesis): the mean overhang length of the whole
+        rendered hand ``x_h`` (eq. 2.5 applied to palm and fingers together) and the mean
+        *underhang* length ``x_u`` — the same measure with model and silhouette swapped,
+        counted on the hand's side of the wrist line only, so the arm does not count. A
+        palm too narrow for the silhouette (a wrong rotation about the arm axis) leaves
+        silhouette uncovered, which no part score of sec. 2.6 sees."""
+        cfg, shape = self.config, self.shape
+        step = cfg.palm_step_px
+        win = batch_window(shape, poses, step=step)
+        model = render_masks(shape, poses, win)
+        sil = sample_mask(mask, win)
+        xh = mean_overhang(model, sil, shape.palm_length, step)
+        u, v = win.points()
+        rot = palm_rotation(poses[:, 2:5])
+        axis = rot[:, :2, 1]
+        axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
+        side = (u[None, None, :] - poses[:, 0, None, None]) * axis[:, 0, None, None] + (
+            v[None, :, None] - poses[:, 1, None, None]
+        ) * axis[:, 1, None, None]
+        hand_side = side >= 0
+        missing = sil[None] & ~model & hand_side
+        area = missing.sum(axis=(1, 2)) * step * step
+        near = ndimage.binary_dilation(model, structure=np.ones((1, 3, 3), bool)) & ~model
+        contact = (missing & near).sum(axis=(1, 2)) * step
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xu = np.where(area > 0, area / (shape.palm_length * np.maximum(contact, step)), 0.0)
+        return np.where(np.isfinite(xh), xh, 1e3), xu
+
+    def _reach(self, palms: NDArray[np.float64], feats: Features) -> NDArray[np.bool_]:
+        """Sec. 2.6.1: every protrusion (its tip and axis) inside the projected reach disks."""
+        shape = self.shape
+        if not feats.protrusions:
+            return np.ones(len(palms), bool)
+        pts = hand_points(shape, palms)[:, :, 0, :2]  # (N, 5, 2) finger bases
+        radius = (
+            shape.finger_lengths
+            + shape.radii.max(axis=1)
+            + self.config.reach_margin * shape.palm_length
+        )
+        ok = np.ones(len(palms), bool)
+        for p in feats.protrusions:
+            probe = np.concatenate([p.tip[None], p.axis[:: max(1, len(p.axis) // 4)]])
+            d = np.linalg.norm(probe[None, None] - pts[:, :, None], axis=-1)  # (N, 5, P)
+            inside = (d <= radius[None, :, None]).any(axis=1).all(axis=1)
+            ok &= inside
+        return ok
+
+    # -- fingers ---------------------------------------------------------------------------
+    def _finger_grids(self, palms, gen, preds, steps_by_pred, f: int):
+        """Finger ``f``'s candidates for every palm: angles (G, 4), owning palm (G,),
+        log prior under the palm's prediction (G,), and the cell half-widths per palm (P, 4)."""
+        cfg, lim, sig = self.config, self._limits, self._sigma
+        b = 5 + 4 * f
+        params, owner, lprior, cells = [], [], [], []
+        for p_i, g in enumerate(gen):
+            pred, steps = preds[g].pose, steps_by_pred[g]
+            if f == 0:
+                g1 = _grid(pred[b], steps[b], cfg.neighbourhood * sig[b], *lim[b])
+                g2 = _grid(pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1])
+                lo, hi = max(lim[b + 2, 0], lim[b + 3, 0]), min(lim[b + 2, 1], lim[b + 3, 1])
+                centre = 0.5 * (pred[b + 2] + pred[b + 3])
+                g3 = _grid(centre, steps[b + 2], cfg.neighbourhood * sig[b + 2], lo, hi)
+                m = np.stack(np.meshgrid(g1, g2, g3, indexing="ij"), -1).reshape(-1, 3)
+                par = np.stack([m[:, 0], m[:, 1], m[:, 2], m[:, 2]], axis=1)
+            else:
+                lo = max(lim[b, 0], lim[b + 2, 0], lim[b + 3, 0])
+                hi = min(lim[b, 1], lim[b + 2, 1], lim[b + 3, 1])
+                centre = float(np.mean(pred[[b, b + 2, b + 3]]))
+                gf = _grid(centre, steps[b], cfg.neighbourhood * sig[b], lo, hi)
+                ga = _grid(pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1])
+                m = np.stack(np.meshgrid(gf, ga, indexing="ij"), -1).reshape(-1, 2)
+                par = np.stack([m[:, 0], m[:, 1], m[:, 0], m[:, 0]], axis=1)
+            z = (par - pred[b : b + 4]) / sig[b : b + 4]
+            params.append(par)
+            owner.append(np.full(len(par), p_i))
+            lprior.append(-0.5 * (z * z).sum(axis=1))
+            cells.append(steps[b : b + 4])
+        return (
+            np.concatenate(params),
+            np.concatenate(owner),
+            np.concatenate(lprior),
+            np.array(cells),
+        )
+
+    @staticmethod
+    def _cell_offsets(f: int, cell: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(P, S, 4) offsets sampling each palm's quantisation cell of finger ``f``."""
+        h = cell / 2  # (P, 4)
+        z = np.zeros_like(h[:, 0])
+        if f == 0:
+            rows = [
+                (z, z, z, z),
+                (h[:, 0], z, z, z),
+                (-h[:, 0], z, z, z),
+                (z, h[:, 1], z, z),
+                (z, -h[:, 1], z, z),
+                (z, z, h[:, 2], h[:, 2]),
+                (z, z, -h[:, 2], -h[:, 2]),
+            ]
+        else:
+            rows = [
+                (z, z, z, z),
+                (h[:, 0], z, h[:, 0], h[:, 0]),
+                (-h[:, 0], z, -h[:, 0], -h[:, 0]),
+                (z, h[:, 1], z, z),
+                (z, -h[:, 1], z, z),
+            ]
+        return np.stack([np.stack(r, axis=-1) for r in rows], axis=1)
+
+    def _ideal(self, f, rot, wrists, centres, cells):
+        """Ideal scores ``x*`` over each palm's cell (eq. 2.8-2.9), from the model against
+        itself at the cell's centre: tip shifts (P, S, 3) per match and axis shifts (P, S, 3)."""
+        c = self.shape.palm_length
+        offs = self._cell_offsets(f, cells)  # (P, S, 4)
+        n_p, n_s = offs.shape[:2]
+        ang = (centres[:, None] + offs).reshape(-1, 4)
+        pts = finger_chain(self.shape, np.repeat(rot, n_s, 0), np.repeat(wrists, n_s, 0), f, ang)[
+            ..., :2
+        ].reshape(n_p, n_s, 4, 2)
+        ref = pts[:, :1]
+        tip = np.empty((n_p, n_s, 3))
+        axis = np.empty((n_p, n_s, 3))
+        for ci, m in enumerate((3, 2, 1)):
+            tip[..., ci] = np.linalg.norm(pts[:, :, m] - ref[:, :, m], axis=-1) / c
+            shifted = pts - (pts[:, :, m : m + 1] - ref[:, :, m : m + 1])
+            axis[..., ci] = (
+                np.linalg.norm(shifted[:, :, : m + 1] - ref[:, :, : m + 1], axis=-1).mean(-1) / c
+            )
+        return tip, axis
+
+    def _score_featured(self, pts, owner, feature: Protrusion, ideal, mask, radius: float):
+        """Log likelihoods (G,) and (x_ft, x_fa, match) (G, 3) of candidates ``pts`` (G, 4, 2)
+        matched to one feature; -inf where rejected."""
+        cfg, c = self.config, self.shape.palm_length
+        x_ft, x_fa, matches = tip_axis_scores(pts, feature, c, radius)
+        tip_star, axis_star = ideal
+        best = np.full(len(pts), -np.inf)
+        info = np.zeros((len(pts), 3))
+        tfrac = np.linspace(0.0, 1.0, 6)
+        for ci, m in enumerate(matches):
+            ok = (x_ft[:, ci] <= cfg.max_xft) & (x_fa[:, ci] <= cfg.max_xfa)
+            if m < 3 and ok.any():
+                # the part beyond the matched joint is hidden: it must lie in the silhouette
+                shift = _pull_back(feature, radius)[0][None] - pts[:, m]
+                seg = pts[:, m:] + shift[:, None]
+                a, b = seg[:, :-1], seg[:, 1:]
+                sp = (a[:, :, None] + tfrac[None, None, :, None] * (b - a)[:, :, None]).reshape(
+                    len(pts), -1, 2
+                )
+                col = np.clip(np.rint(sp[..., 0]).astype(int), 0, mask.shape[1] - 1)
+                row = np.clip(np.rint(sp[..., 1]).astype(int), 0, mask.shape[0] - 1)
+                ok &= 1.0 - mask[row, col].mean(axis=1) <= cfg.max_outside
+            ll = cell_likelihood(x_ft[:, ci], tip_star[owner, :, ci], cfg.sigma_xft)
+            ll = ll + cell_likelihood(x_fa[:, ci], axis_star[owner, :, ci], cfg.sigma_xfa)
+            ll = np.where(ok, ll, -np.inf)
+            better = ll > best
+            best = np.where(better, ll, best)
+            info[better, 0] = x_ft[better, ci]
+            info[better, 1] = x_fa[better, ci]
+            info[better, 2] = m
+        return best, info
+
+    def _score_hidden(self, f, pts3, mask):
+        """Log likelihoods (G,) and overhang (G,) of featureless finger candidates."""
+        cfg, shape = self.config, self.shape
+        step = cfg.finger_step_px
+        flat = pts3[..., :2].reshape(-1, 2)
+        pad = float(shape.radii[f].max()) + 2.0
+        lo = np.floor((flat.min(axis=0) - pad) / step) * step
+        hi = np.ceil((flat.max(axis=0) + pad) / step) * step
+        n = ((hi - lo) / step).astype(int) + 1
+        win = Window(float(lo[0]), float(lo[1]), int(n[0]), int(n[1]), step)
+        u, v = win.points()
+        d2, _ = _capsule_distance2(u, v, pts3[:, :3], pts3[:, 1:])
+        model = (d2 <= (shape.radii[f] ** 2)[None, :, None, None]).any(axis=1)
+        sil = sample_mask(mask, win)
+        xo = mean_overhang(model, sil, shape.palm_length, step)
+        stars = np.linspace(0.0, cfg.area_step / 2, 5)
+        ll = cell_likelihood(np.where(np.isfinite(xo), xo, 1e3), stars, cfg.sigma_xo)
+        return np.where(xo <= cfg.max_xo, ll, -np.inf), xo
+
+    def _hands(self, palms, gen, preds, steps_by_pred, feats: Features, mask):
+        """Finger candidates for every palm at once, the assignment of sec. 2.6.2 with its
+        repair per palm, and the whole-hand candidates (pose, log lik, scores, assignment,
+        parent)."""
+        cfg, shape = self.config, self.shape
+        prot = feats.protrusions
+        n_p = len(palms)
+        rot = palm_rotation(palms[:, 2:5])
+        wrists = palms[:, :2]
+        grids = [self._finger_grids(palms, gen, preds, steps_by_pred, f) for f in range(5)]
+        pts = [finger_chain(shape, rot[g[1]], wrists[g[1]], f, g[0]) for f, g in enumerate(grids)]
+        ideals = []
+        for f in range(5):
+            b = 5 + 4 * f
+            centres = np.array([preds[g].pose[b : b + 4] for g in gen])
+            ideals.append(self._ideal(f, rot, wrists, centres, grids[f][3]))
+        bases = np.stack(
+            [finger_chain(shape, rot, wrists, f, np.zeros((n_p, 4)))[:, 0, :2] for f in range(5)],
+            axis=1,
+        )  # (P, 5, 2)
+        count = 0
+        cache: dict[tuple[int, int], tuple] = {}
+
+        def evaluate(f: int, i: int):
+            nonlocal count
+            if (f, i) not in cache:
+                params, owner, lprior, _ = grids[f]
+                if i >= 0:
+                    ll, info = self._score_featured(
+                        pts[f][..., :2], owner, prot[i], ideals[f], mask, float(shape.radii[f, 2])
+                    )
+                    sc = [{"x_ft": a, "x_fa": b} for a, b, _ in info]
+                else:
+                    ll, xo = self._score_hidden(f, pts[f], mask)
+                    sc = [{"x_o": float(x)} for x in xo]
+                count += len(params)
+                cache[(f, i)] = (ll + lprior, ll, sc)
+            return cache[(f, i)]
+
+        owners = [g[1] for g in grids]
+
+        def picks_for(p_i: int, f: int, i: int) -> list[_FingerPick]:
+            tot, ll, sc = evaluate(f, i)
+            idx = np.flatnonzero(owners[f] == p_i)
+            idx = idx[np.isfinite(tot[idx])]
+            idx = idx[np.argsort(-tot[idx])][: cfg.finger_choices]
+            lprior = grids[f][2]
+            return [
+                _FingerPick(grids[f][0][j], float(ll[j]), float(lprior[j]), sc[j], i) for j in idx
+            ]
+
+        hands = []
+        for p_i in range(n_p):
+            picks = self._assign(p_i, bases[p_i], prot, picks_for)
+            if picks is None:
+                continue
+            variants = [[0] * 5]
+            for f in range(5):
+                if len(picks[f]) > 1:
+                    variants.append([int(g == f) for g in range(5)])
+            for var in variants:
+                pose = palms[p_i].copy()
+                lik = 0.0
+                scores: dict[str, float] = {}
+                assign = []
+                for f in range(5):
+                    pk = picks[f][var[f]]
+                    pose[5 + 4 * f : 9 + 4 * f] = pk.params
+                    lik += pk.log_lik
+                    scores.update({f"{k}[{f}]": float(v) for k, v in pk.scores.items()})
+                    assign.append(pk.feature)
+                hands.append((p_i, pose, lik, scores, tuple(assign)))
+        return hands, count
+
+    @staticmethod
+    def _assign(p_i, bases, prot, picks_for):
+        """Sec. 2.6.2 for one palm: greedy assignment by the distance between a protrusion's
+        palm-side end and the projected finger bases, then the repair: a rejected finger's
+        feature goes to the unassigned fingers nearest first, then swaps with assigned ones;
+        a feature no finger explains rejects the palm (None)."""
+        pairs = sorted(
+            (float(np.linalg.norm(p.base - bases[f])), f, i)
+            for i, p in enumerate(prot)
+            for f in range(5)
+        )
+        assign = [-1] * 5
+        used: set[int] = set()
+        for _, f, i in pairs:
+            if assign[f] == -1 and i not in used:
+                assign[f] = i
+                used.add(i)
+        picks = [picks_for(p_i, f, assign[f]) for f in range(5)]
+        for f in range(5):
+            i = assign[f]
+            if i < 0 or picks[f]:
+                continue
+            done = False
+            free = sorted(
+                (g for g in range(5) if assign[g] == -1),
+                key=lambda g: float(np.linalg.norm(prot[i].base - bases[g])),
+            )
+            for g in free:
+                pg = picks_for(p_i, g, i)
+                pf = picks_for(p_i, f, -1) if pg else []
+                if pg and pf:
+                    assign[g], assign[f] = i, -1
+                    picks[g], picks[f] = pg, pf
+                    done = True
+                    break
+            if not done:
+                for g in range(5):
+                    j = assign[g]
+                    if g == f or j < 0:
+                        continue
+                    pg, pf = picks_for(p_i, g, i), picks_for(p_i, f, j)
+                    if pg and pf:
+                        assign[g], assign[f] = i, j
+                        picks[g], picks[f] = pg, pf
+                        done = True
+                        break
+            if not done:
+                return None
+        if any(not pk for pk in picks):
+            return None
+        return picks
+
+
+def track_masks(
+    masks: Iterable[NDArray[np.bool_] | None],
+    config: TrackConfig | None = None,
+    base: HandShape | None = None,
+    errors: Iterable[str | None] | None = None,
+) -> Iterator[FrameResult]:
+    """Run the tracker over a sequence of masks, yielding each frame's result; the tracker
+    itself (for :meth:`RoughTracker.result`) is ``track_masks.tracker`` of the generator's
+    first frame — use :class:`RoughTracker` directly when the tree is needed."""
+    tracker = RoughTracker(config, base)
+    errs = iter(errors) if errors is not None else None
+    for mask in masks:
+        err = next(errs) if errs is not None else None
+        yield tracker.step(mask, err)
