@@ -33,7 +33,10 @@ to the middle MCP, the thesis' ``C_scale`` axis) is the middle metacarpal, 0.446
 lengths. Breadths and thickness follow the median adult values of the ANSUR survey
 (Gordon et al. 1989, "1988 Anthropometric Survey of U.S. Army Personnel", NATICK/TR-89/044):
 hand breadth at the metacarpals about 0.45 hand lengths, finger breadths at the proximal
-joints 0.10-0.12, palm thickness about 0.16. The MCP and CMC positions on the palm are
+joints 0.10-0.12. The palm's thickness at the metacarpals is about 0.15 hand lengths, but
+its edges are rounded and thin; a flat prism of that thickness would look far too wide
+edge-on, so the plate is given an effective thickness of 0.22 palm lengths (0.10 hand
+lengths). The MCP and CMC positions on the palm are
 rounded from the same sources and are the model's choice, not a measurement.
 """
 
@@ -133,7 +136,7 @@ _PALM_OUTLINE = np.array(
         [-0.48, 0.45],
     ]
 )
-_PALM_HALF_THICKNESS = 0.17  # palm lengths (ANSUR hand thickness at the metacarpals / 2)
+_PALM_HALF_THICKNESS = 0.11  # palm lengths: an effective plate (see the module docstring)
 
 # Joint limits (degrees) per finger: flex1, abd, flex2, flex3 (thumb: cmc flex, cmc abd, mcp, ip).
 _FINGER_LIMITS = np.array(

@@ -40,6 +40,7 @@ from .hand import (
     finger_chain,
     finger_segments,
     hand_points,
+    keypoints,
     open_pose,
     palm_plate,
     palm_rotation,
@@ -60,6 +61,7 @@ __all__ = [
     "cell_likelihood",
     "area_rate",
     "posterior",
+    "finger_log_prior",
     "backtrack",
     "RoughTracker",
     "track_masks",
@@ -83,7 +85,8 @@ class TrackConfig:
 
     beam: int = 5
     side: str = "right"
-    palm_step_px: float = 3.0  # raster spacing of the palm search
+    palm_step_px: float = 1.5  # raster spacing of the palm search
+    hand_step_px: float = 2.0  # raster spacing of the whole-hand check
     finger_step_px: float = 2.0  # raster spacing of featureless fingers
     sigma_wrist: float = 0.05
     sigma_palm: tuple[float, float, float] = (0.07, 0.14, 0.09)  # phi, psi, chi
@@ -116,9 +119,15 @@ class TrackConfig:
     max_predictions: int = 8
     finger_choices: int = 2
     reach_margin: float = 0.15
+    surprise: float = 0.02  # weight of the flat part of a finger's prior
+    momentum: float = 0.7  # share of the last velocity in the linear prediction
+    distinct_tip: float = 0.3  # C: finger alternatives differ at least this at the tip
+    surprise_samples: int = 6  # flexion values over the whole range added to each grid
+    distinct_keypoints: float = 0.05  # C: hypotheses closer than this are one
+    distinct_palm: float = 0.1  # rad: unless psi or chi differ by more (depth ambiguity)
     whole_hand: bool = True  # add the whole-hand agreement x_h, x_u (beyond the thesis)
-    sigma_xh: float = 0.04
-    sigma_xu: float = 0.04
+    sigma_xh: float = 0.03
+    sigma_xu: float = 0.03
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -299,6 +308,25 @@ def area_rate(
     return float(np.abs((vel * normals).sum(axis=1)) @ ds)
 
 
+def finger_log_prior(
+    angles: NDArray[np.float64],
+    predicted: NDArray[np.float64],
+    sigma: NDArray[np.float64],
+    neighbourhood: float,
+    surprise: float,
+) -> NDArray[np.float64]:
+    """Log prior of one finger's angles (G, 4): eq. 2.12 — ``N(predicted, sigma^2)`` inside
+    the neighbourhood ``|z| <= neighbourhood``, zero outside — mixed with weight
+    ``surprise`` of a flat component over the joint range (beyond the thesis: motion that
+    breaks the linear prediction, as a finger folding within two frames, keeps a small
+    prior instead of none). Unnormalised: the Gaussian's peak is 1 and the flat part is
+    ``surprise`` everywhere."""
+    z = (angles - predicted) / sigma
+    inside = np.all(np.abs(z) <= neighbourhood + 1e-9, axis=1)
+    gauss = np.where(inside, np.log1p(-surprise) - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+    return np.logaddexp(gauss, np.log(surprise))
+
+
 def posterior(log_prior: NDArray[np.float64], log_lik: NDArray[np.float64]) -> NDArray[np.float64]:
     """Eq. 2.11: ``P_b prod p(x_n|theta_j)`` normalised over the candidates (log inputs)."""
     a = np.asarray(log_prior, float) + np.asarray(log_lik, float)
@@ -456,7 +484,10 @@ def _sigmas(shape: HandShape, cfg: TrackConfig) -> NDArray[np.float64]:
     return s
 
 
-def _grid(centre: float, step: float, half_width: float, lo: float, hi: float):
+def _grid(centre: float, step: float, half_width: float, lo: float, hi: float, most: int = 9):
+    """Values ``centre + k step`` within ``half_width`` and the limits; the step grows when
+    more than ``most`` values would be needed."""
+    step = max(step, 2 * half_width / max(most - 1, 1))
     k = int(np.floor(half_width / step + 1e-9))
     vals = centre + step * np.arange(-k, k + 1)
     vals = vals[(vals >= lo) & (vals <= hi)]
@@ -729,10 +760,14 @@ class RoughTracker:
                 out.append(_Prediction(h1.pose.copy(), float(np.log(h1.posterior)), j, h1.pose))
                 continue
             for h2 in prev:
-                d = (h1.pose - h2.pose) / sig
+                d = (h1.pose[:5] - h2.pose[:5]) / sig[:5]
                 if np.any(np.abs(d) > cfg.neighbourhood * 1.5):
-                    continue  # k-1 not in the neighbourhood of k-2
-                pred = np.clip(2 * h1.pose - h2.pose, self._limits[:, 0], self._limits[:, 1])
+                    continue  # the palm at k-1 is not in the neighbourhood of k-2
+                # (fingers may jump: their prior keeps a flat part, see finger_log_prior)
+                # linear prediction (sec. 2.5.3), the velocity damped by ``momentum`` so that
+                # parameters the image does not show (a hidden finger) do not run away
+                pred = h1.pose + cfg.momentum * (h1.pose - h2.pose)
+                pred = np.clip(pred, self._limits[:, 0], self._limits[:, 1])
                 lp = float(np.log(h1.posterior) + np.log(h2.posterior))
                 out.append(_Prediction(pred, lp, j, h1.pose))
             if not any(p.parent == j for p in out):
@@ -758,14 +793,33 @@ class RoughTracker:
     def _log_prior(
         self, poses: NDArray[np.float64], preds: list[_Prediction], dims: NDArray[np.int64]
     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-        """Mixture prior of eq. 2.13 over parameters ``dims`` and the best prediction."""
-        sig = self._sigma[dims]
+        """Mixture prior of eq. 2.12-2.13 over parameters ``dims``; also the index of the
+        prediction contributing most to each pose.
+
+        The palm part is eq. 2.12 (Gaussian inside ``V_i``, zero outside). Each finger's part
+        is :func:`finger_log_prior`: eq. 2.12 mixed with a small uniform share for motion
+        the linear prediction cannot follow (a finger folding within two frames).
+        """
+        sig = self._sigma
         vlim = self.config.neighbourhood
+        dims = np.asarray(dims)
+        palm = dims[dims < 5]
         terms = np.empty((len(preds), len(poses)))
         for i, p in enumerate(preds):
-            z = (poses[:, dims] - p.pose[dims]) / sig
+            z = (poses[:, palm] - p.pose[palm]) / sig[palm]
             inside = np.all(np.abs(z) <= vlim + 1e-9, axis=1)
-            terms[i] = np.where(inside, p.log_pf - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+            t = np.where(inside, p.log_pf - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+            for f in range(5):
+                b = 5 + 4 * f
+                if b in dims:
+                    t = t + finger_log_prior(
+                        poses[:, b : b + 4],
+                        p.pose[b : b + 4],
+                        sig[b : b + 4],
+                        vlim,
+                        self.config.surprise,
+                    )
+            terms[i] = t
         return np.logaddexp.reduce(terms, axis=0), np.argmax(terms, axis=0)
 
     def _search(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
@@ -878,13 +932,14 @@ class RoughTracker:
         post = posterior(lp, lik)
         order = np.argsort(-post)
         kept: list[Hypothesis] = []
+        kps = keypoints(shape, poses)[..., :2]
+        kept_idx: list[int] = []
         for i in order:
             if post[i] <= 0:
                 break
-            if any(
-                np.all(np.abs(poses[i] - h.pose) < 0.75 * self._steps_cache(h.pose)) for h in kept
-            ):
+            if any(self._same(kps[i], kps[j], poses[i], poses[j]) for j in kept_idx):
                 continue
+            kept_idx.append(i)
             parent = preds[gi[i]].parent if lp[i] > _LOG_TINY / 2 else hands[i][4]
             kept.append(Hypothesis(poses[i], float(post[i]), int(parent), hands[i][2], hands[i][3]))
             if len(kept) == cfg.beam:
@@ -894,10 +949,14 @@ class RoughTracker:
         self._sigma = sig
         return tuple(kept), count, ""
 
-    def _steps_cache(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = np.full(POSE_SIZE, 0.06)
-        s[:2] = 0.03 * self.shape.palm_length
-        return s
+    def _same(self, ka, kb, pa, pb) -> bool:
+        """Two candidates are one hypothesis when their image keypoints agree and their
+        palms agree in the rotations the image cannot see the sign of."""
+        cfg = self.config
+        close = (
+            np.linalg.norm(ka - kb, axis=1).mean() < cfg.distinct_keypoints * self.shape.palm_length
+        )
+        return bool(close and np.all(np.abs(pa[3:5] - pb[3:5]) < cfg.distinct_palm))
 
     def _whole_hand(self, poses, mask):
         """Whole-hand agreement (beyond the thesis): the mean overhang length of the whole
@@ -907,7 +966,7 @@ class RoughTracker:
         palm too narrow for the silhouette (a wrong rotation about the arm axis) leaves
         silhouette uncovered, which no part score of sec. 2.6 sees."""
         cfg, shape = self.config, self.shape
-        step = cfg.palm_step_px
+        step = cfg.hand_step_px
         win = batch_window(shape, poses, step=step)
         model = render_masks(shape, poses, win)
         sil = sample_mask(mask, win)
@@ -972,10 +1031,27 @@ class RoughTracker:
                 ga = _grid(pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1])
                 m = np.stack(np.meshgrid(gf, ga, indexing="ij"), -1).reshape(-1, 2)
                 par = np.stack([m[:, 0], m[:, 1], m[:, 0], m[:, 0]], axis=1)
-            z = (par - pred[b : b + 4]) / sig[b : b + 4]
+            if cfg.surprise > 0 and cfg.surprise_samples > 0:
+                # the flat part of the prior: flexions over the whole range
+                if f == 0:
+                    lo3, hi3 = max(lim[b + 2, 0], lim[b + 3, 0]), min(lim[b + 2, 1], lim[b + 3, 1])
+                    flex = np.linspace(lo3, hi3, cfg.surprise_samples)
+                    extra = np.tile(pred[b : b + 4], (len(flex), 1))
+                    extra[:, 2] = extra[:, 3] = flex
+                else:
+                    lo1 = max(lim[b, 0], lim[b + 2, 0], lim[b + 3, 0])
+                    hi1 = min(lim[b, 1], lim[b + 2, 1], lim[b + 3, 1])
+                    flex = np.linspace(lo1, hi1, cfg.surprise_samples)
+                    extra = np.tile(pred[b : b + 4], (len(flex), 1))
+                    extra[:, 0] = extra[:, 2] = extra[:, 3] = flex
+                par = np.concatenate([par, extra])
             params.append(par)
             owner.append(np.full(len(par), p_i))
-            lprior.append(-0.5 * (z * z).sum(axis=1))
+            lprior.append(
+                finger_log_prior(
+                    par, pred[b : b + 4], sig[b : b + 4], cfg.neighbourhood, cfg.surprise
+                )
+            )
             cells.append(steps[b : b + 4])
         return (
             np.concatenate(params),
@@ -1126,7 +1202,20 @@ class RoughTracker:
             tot, ll, sc = evaluate(f, i)
             idx = np.flatnonzero(owners[f] == p_i)
             idx = idx[np.isfinite(tot[idx])]
-            idx = idx[np.argsort(-tot[idx])][: cfg.finger_choices]
+            idx = idx[np.argsort(-tot[idx])]
+            # the best candidate, then the best ones whose tip lies elsewhere (another
+            # explanation of the same image, e.g. folded vs hidden behind a neighbour)
+            tips = pts[f][idx, 3, :2]
+            chosen: list[int] = []
+            for n, j in enumerate(idx):
+                if all(
+                    np.linalg.norm(tips[n] - tips[m]) > cfg.distinct_tip * shape.palm_length
+                    for m in chosen
+                ):
+                    chosen.append(n)
+                    if len(chosen) == cfg.finger_choices:
+                        break
+            idx = idx[chosen]
             lprior = grids[f][2]
             return [
                 _FingerPick(grids[f][0][j], float(ll[j]), float(lprior[j]), sc[j], i) for j in idx
