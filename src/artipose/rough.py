@@ -114,6 +114,9 @@ class TrackConfig:
     good_palms: int = 6
     chunk: int = 96
     max_palms: int = 768
+    palm_rerank: int = 32
+    expand: float = 2.0  # widen the palm's neighbourhood this much when the prediction failed
+    expand_xh: float = 0.08  # ... i.e. when the best hand's whole-hand overhang exceeds this
     palm_margin: float = 1.0
     prior_floor: float = 1e-4
     max_predictions: int = 8
@@ -823,6 +826,26 @@ class RoughTracker:
         return np.logaddexp.reduce(terms, axis=0), np.argmax(terms, axis=0)
 
     def _search(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
+        """One frame's search; when even the best hand explains the silhouette poorly
+        (the prediction failed, sec. 2.8), search again with a wider neighbourhood of the
+        palm and keep the better of the two."""
+        hyps, count, note = self._search_once(feats, mask, restart)
+        cfg = self.config
+        worst = min((h.scores.get("x_h", 0.0) for h in hyps), default=np.inf)
+        if cfg.whole_hand and cfg.expand > 1 and worst > cfg.expand_xh:
+            sig = self._sigma.copy()
+            self._sigma = sig * np.r_[np.full(5, cfg.expand), np.ones(20)]
+            try:
+                wide, n2, note2 = self._search_once(feats, mask, restart)
+            finally:
+                self._sigma = sig
+            count += n2
+            best2 = min((h.scores.get("x_h", 0.0) for h in wide), default=np.inf)
+            if best2 < worst:
+                return wide, count, (note2 + " (wider search)").strip()
+        return hyps, count, note
+
+    def _search_once(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
         cfg, shape = self.config, self.shape
         assert shape is not None and self._sigma is not None
         c = shape.palm_length
@@ -893,6 +916,19 @@ class RoughTracker:
             self._sigma = sig
             return (), count, "no palm candidate fits"
         good.sort(key=lambda g: -g[4])
+        if cfg.whole_hand and len(good) > cfg.good_palms:
+            # re-rank the best palms by the whole-hand agreement with the fingers at their
+            # predicted angles: the palm's own overhang barely sees its in-plane rotation
+            top = good[: cfg.palm_rerank]
+            cand = np.array([g[0] for g in top])
+            xh, xu = self._whole_hand(cand, mask)
+            count += len(cand)
+            zero = np.zeros((1,))
+            extra = cell_likelihood(xh, zero, cfg.sigma_xh) + cell_likelihood(
+                xu, zero, cfg.sigma_xu
+            )
+            top = [(*g[:4], g[4] + float(e)) for g, e in zip(top, extra, strict=True)]
+            good = sorted(top, key=lambda g: -g[4])
         ranked = []
         for g in good:  # the best palms, without near-duplicates
             if any(
