@@ -15,6 +15,15 @@ Each workload is run once to warm up (not timed), then ``--repeat`` times; the b
 (``time.perf_counter``) gives frames per second. Targets (printed, not enforced):
 ellipsoid >= 300 frames/s, EKF >= 5,000 frames/s.
 
+Stage 1 (``--only track``, not run by default): the rough hand tracker
+(:class:`artipose.rough.RoughTracker`) on the four simulated scenarios of
+:mod:`artipose.handsim` (seed 0, 320 x 240, the first ``--track-frames`` frames, simulated in
+memory and not timed), at beam 5 and beam 1 (``--track-beams``); per scenario and beam it
+prints the tracker's own seconds per frame (mean and max of ``FrameResult.seconds``), the
+wall time per frame, the candidates scored per frame and the frame statuses. One untimed
+tracker step on the first frame warms up first. ``--only track ekf-beam1`` runs both
+stages.
+
 Run as a script (``python -m artipose.bench``), the BLAS/OpenMP thread pools are limited to
 one thread (``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=MKL_NUM_THREADS=1``) before NumPy is
 imported, and the process is pinned to one CPU where the OS allows it; the output says
@@ -52,7 +61,7 @@ from .refine import run_ekf, run_setmember  # noqa: E402
 from .setmember import ChainProblem, SetMemberConfig  # noqa: E402
 from .sim import keyframe_motion, make_sequence  # noqa: E402
 
-__all__ = ["BenchResult", "run_benchmarks", "main"]
+__all__ = ["BenchResult", "TrackBenchResult", "run_benchmarks", "run_track_benchmarks", "main"]
 
 ELLIPSOID_TARGET = 300.0  # frames/s
 EKF_TARGET = 5000.0  # frames/s
@@ -228,6 +237,113 @@ def run_benchmarks(
     return results
 
 
+# ----------------------------------------------------------------------------- stage 1
+
+TRACK_SECTION = "track"  # the --only name of the stage-1 section
+TRACK_FRAMES = 20  # default frames per scenario (keeps the section near 2-3 minutes)
+TRACK_BEAMS = (5, 1)
+TRACK_SEED = 0
+
+
+@dataclass(frozen=True)
+class TrackBenchResult:
+    """Timing of the rough tracker on one scenario at one beam.
+
+    ``seconds``: ``FrameResult.seconds`` of every frame (the tracker's own timing);
+    ``wall``: wall time of the whole run (s); ``candidates``: candidates scored per frame;
+    ``statuses``: frame count per status.
+    """
+
+    scenario: str
+    beam: int
+    seconds: list[float]
+    wall: float
+    candidates: list[int]
+    statuses: dict[str, int]
+
+    @property
+    def frames(self) -> int:
+        return len(self.seconds)
+
+    def to_json(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "beam": self.beam,
+            "frames": self.frames,
+            "seconds_per_frame_mean": float(np.mean(self.seconds)),
+            "seconds_per_frame_max": float(np.max(self.seconds)),
+            "wall_seconds": self.wall,
+            "wall_seconds_per_frame": self.wall / self.frames,
+            "candidates_per_frame_mean": float(np.mean(self.candidates)),
+            "statuses": dict(self.statuses),
+            "seconds": list(self.seconds),
+        }
+
+
+def run_track_benchmarks(
+    frames: int | None = TRACK_FRAMES,
+    beams: Sequence[int] = TRACK_BEAMS,
+    scenarios: Sequence[str] | None = None,
+) -> list[TrackBenchResult]:
+    """Time the rough tracker on each scenario (seed 0, 320 x 240, the first ``frames``
+    frames; None: the scenario's own length) at each beam."""
+    from .handsim import DEFAULT_FRAMES, SCENARIOS, make_hand_sequence
+    from .rough import RoughTracker, TrackConfig
+
+    if frames is not None and frames < 1:
+        raise ValueError(f"expected track frames >= 1, got {frames}")
+    if not beams or any(b < 1 for b in beams):
+        raise ValueError(f"expected beams >= 1, got {list(beams)}")
+    names = list(SCENARIOS) if scenarios is None else list(scenarios)
+    unknown = [n for n in names if n not in SCENARIOS]
+    if unknown:
+        raise ValueError(f"unknown scenario(s) {unknown}; known: {', '.join(SCENARIOS)}")
+    seqs = {
+        n: make_hand_sequence(n, TRACK_SEED, frames=DEFAULT_FRAMES[n] if frames is None else frames)
+        for n in names
+    }
+    RoughTracker(TrackConfig(beam=1)).step(seqs[names[0]].masks[0])  # warm-up: not timed
+    results = []
+    for name in names:
+        for beam in beams:
+            tracker = RoughTracker(TrackConfig(beam=beam))
+            t0 = time.perf_counter()
+            for mask in seqs[name].masks:
+                tracker.step(mask)
+            track = tracker.result()
+            wall = time.perf_counter() - t0
+            statuses: dict[str, int] = {}
+            for fr in track.frames:
+                statuses[fr.status] = statuses.get(fr.status, 0) + 1
+            results.append(
+                TrackBenchResult(
+                    name,
+                    beam,
+                    [fr.seconds for fr in track.frames],
+                    wall,
+                    [fr.candidates for fr in track.frames],
+                    statuses,
+                )
+            )
+    return results
+
+
+def _track_table(results: list[TrackBenchResult]) -> str:
+    head = (
+        f"{'scenario':<18} {'beam':>4} {'frames':>6} {'s/frame':>8} {'max s':>7} "
+        f"{'wall/frame':>10} {'cand/frame':>10}  statuses"
+    )
+    lines = [head, "-" * len(head)]
+    for r in results:
+        st = ", ".join(f"{n} {k}" for k, n in r.statuses.items())
+        lines.append(
+            f"{r.scenario:<18} {r.beam:>4} {r.frames:>6} {np.mean(r.seconds):>8.3f} "
+            f"{np.max(r.seconds):>7.2f} {r.wall / r.frames:>10.3f} "
+            f"{np.mean(r.candidates):>10.0f}  {st}"
+        )
+    return "\n".join(lines)
+
+
 def _pin_to_one_cpu() -> str:
     """Pin this process to one CPU where the OS allows it; say what was done."""
     if not hasattr(os, "sched_setaffinity"):
@@ -274,29 +390,79 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--repeat", type=int, default=3, help="timed runs per workload; the best counts (3)"
     )
     parser.add_argument("--json", type=Path, metavar="PATH", help="also write the numbers here")
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these workloads")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        metavar="NAME",
+        help=f"run only these workloads; {TRACK_SECTION!r}: the stage-1 tracker section",
+    )
+    parser.add_argument(
+        "--track-frames",
+        type=int,
+        default=TRACK_FRAMES,
+        metavar="N",
+        help=f"stage 1: the first N frames of each scenario (default {TRACK_FRAMES}; "
+        "0: each scenario's own length)",
+    )
+    parser.add_argument(
+        "--track-beams",
+        type=int,
+        nargs="+",
+        default=list(TRACK_BEAMS),
+        metavar="B",
+        help="stage 1: the beams timed (default 5 1)",
+    )
     parser.add_argument("--no-pin", action="store_true", help="do not pin the process to one CPU")
     args = parser.parse_args(argv)
     if args.frames < 2:
         parser.error(f"--frames must be at least 2, got {args.frames}")
     if args.repeat < 1:
         parser.error(f"--repeat must be at least 1, got {args.repeat}")
+    if args.track_frames < 0:
+        parser.error(f"--track-frames must be at least 0, got {args.track_frames}")
+    if any(b < 1 for b in args.track_beams):
+        parser.error(f"--track-beams must be at least 1, got {args.track_beams}")
+    only = args.only
+    with_track = only is not None and TRACK_SECTION in only
+    stage2 = None if only is None else [n for n in only if n != TRACK_SECTION]
     pin = "not pinned (--no-pin)" if args.no_pin else _pin_to_one_cpu()
     threads = _threads_note()
     try:
-        results = run_benchmarks(args.frames, args.repeat, only=args.only)
+        results = run_benchmarks(args.frames, args.repeat, only=stage2) if stage2 != [] else []
     except ValueError as err:
         parser.error(str(err))
-    print("artipose stage-2 benchmark, one core")
-    print(f"  threads: {threads}")
-    print(f"  cpu: {pin}")
-    print(
-        f"  python {platform.python_version()}, numpy {np.__version__}; "
-        f"{args.frames} frames per run, best of {args.repeat} (warm-up run excluded)"
-    )
-    print(f"  targets: ellipsoid >= {ELLIPSOID_TARGET:.0f} frames/s, EKF >= {EKF_TARGET:,.0f}")
-    print()
-    print(_table(results))
+    track_results: list[TrackBenchResult] = []
+    if with_track:
+        track_results = run_track_benchmarks(args.track_frames or None, args.track_beams)
+    if results:
+        print("artipose stage-2 benchmark, one core")
+        print(f"  threads: {threads}")
+        print(f"  cpu: {pin}")
+        print(
+            f"  python {platform.python_version()}, numpy {np.__version__}; "
+            f"{args.frames} frames per run, best of {args.repeat} (warm-up run excluded)"
+        )
+        print(f"  targets: ellipsoid >= {ELLIPSOID_TARGET:.0f} frames/s, EKF >= {EKF_TARGET:,.0f}")
+        print()
+        print(_table(results))
+    if track_results:
+        if results:
+            print()
+        frames_note = (
+            f"the first {args.track_frames} frames"
+            if args.track_frames
+            else "each scenario's own length"
+        )
+        print("artipose stage-1 benchmark (rough hand tracker), one core")
+        print(f"  threads: {threads}")
+        print(f"  cpu: {pin}")
+        print(
+            f"  python {platform.python_version()}, numpy {np.__version__}; simulated "
+            f"scenarios, seed {TRACK_SEED}, 320x240, {frames_note}; one run each "
+            "(warm-up step excluded)"
+        )
+        print()
+        print(_track_table(track_results))
     if args.json is not None:
         payload = {
             "frames": args.frames,
@@ -308,6 +474,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             "numpy": np.__version__,
             "results": [r.to_json() for r in results],
         }
+        if with_track:
+            payload["track_frames"] = args.track_frames or None
+            payload["track"] = [r.to_json() for r in track_results]
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(payload, indent=2) + "\n")
         print(f"\nwrote {args.json}")

@@ -11,6 +11,11 @@ Subcommands
 ``artipose simulate SCENARIO --out DIR [--seed N] [--frames T]`` / ``artipose simulate --list``
     A synthetic hand sequence with ground truth (thesis sec. 2.8): noisy silhouettes
     ``0000.png, 0001.png, ...`` and ``truth.json`` into DIR.
+``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask]``
+    Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
+    beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
+    ``beam_tree.png`` and, when ``truth.json`` is beside INPUT, ``metrics.json``,
+    ``metrics.csv`` and ``errors.png`` into DIR.
 
 Every bad input ends with one line ``artipose: error: <message>`` on stderr and exit
 code 2; nothing is written in that case. Progress bars go to stderr, summaries to stdout.
@@ -464,6 +469,38 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------
+# track
+# ----------------------------------------------------------------------------------------
+
+
+def _track(args: argparse.Namespace) -> int:
+    out = _check_out(args.out)
+
+    from .track import run_track
+
+    t0 = time.perf_counter()
+    report = run_track(
+        args.input, out, beam=args.beam, side=args.hand, as_mask=args.mask, progress=True
+    )
+    elapsed = time.perf_counter() - t0
+    s = report.summary
+    statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
+    print(
+        f"track {args.input} (beam {s['beam']}, {s['side']} hand): {report.frames} frames "
+        f"({statuses}) in {elapsed:.1f} s, {s['seconds_per_frame']:.3g} s per frame, "
+        f"{s['candidates_per_frame']:.0f} candidates per frame"
+    )
+    if report.metrics is not None:
+        for key, label in (("smoothed", "smoothed path"), ("per_frame", "per-frame best")):
+            m = report.metrics[key]
+            rel = m["mean_keypoint_error_rel"]
+            err = "no estimate" if rel is None else f"mean keypoint error {rel:.3g} palm lengths"
+            print(f"  {label:<15} {err}, lost {m['lost_frames']} of {m['frames']} frames")
+    print(f"wrote {', '.join(report.written)} to {out}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------
 # the parser
 # ----------------------------------------------------------------------------------------
 
@@ -554,6 +591,33 @@ def _parser() -> argparse.ArgumentParser:
         help="number of frames (default: the scenario's own)",
     )
     simulate.set_defaults(handler=_simulate)
+
+    track = sub.add_parser(
+        "track",
+        help="rough hand poses from a silhouette sequence (stage 1)",
+        description="Track a hand through a folder of silhouette images (or one image, or a "
+        "video) with the beam search of thesis ch. 2; the first frame must show the open "
+        "palm. Writes poses.json, overlay.mp4, overlay.png, beam_tree.png and, when "
+        "truth.json is beside INPUT, metrics.json, metrics.csv and errors.png into DIR.",
+    )
+    track.add_argument("input", metavar="INPUT", help="folder of images, an image or a video")
+    track.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    track.add_argument(
+        "--beam",
+        type=_positive_int,
+        default=5,
+        metavar="B",
+        help="hypotheses kept per frame (default 5)",
+    )
+    track.add_argument(
+        "--hand", choices=("right", "left"), default="right", help="which hand (default right)"
+    )
+    track.add_argument(
+        "--mask",
+        action="store_true",
+        help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
+    )
+    track.set_defaults(handler=_track)
     return parser
 
 
@@ -567,7 +631,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_USAGE)
     if getattr(args, "handler", None) is None:
         print(
-            "artipose: error: expected a command: refine, experiment or simulate "
+            "artipose: error: expected a command: refine, experiment, simulate or track "
             "(see 'artipose --help')",
             file=sys.stderr,
         )

@@ -143,7 +143,8 @@ class TrackConfig:
 @dataclass(frozen=True)
 class Hypothesis:
     """One kept candidate: pose (25,), posterior ``P(theta_j | x)`` (eq. 2.11), the index
-    of the hypothesis at the previous frame it was predicted from (None at a start), and
+    of the hypothesis it was predicted from at the last earlier frame that has hypotheses
+    (None at a start), and
     the part scores and feature assignment (finger -> protrusion index or -1)."""
 
     pose: NDArray[np.float64]
@@ -155,7 +156,10 @@ class Hypothesis:
 
 @dataclass(frozen=True)
 class FrameResult:
-    """The beam at one frame; ``status`` is 'ok', 'initialised', 'no hand' or 'unreadable'."""
+    """The beam at one frame. ``status``: 'ok'; 'initialised' (the open palm was fitted);
+    'waiting' (no initialisation yet: the first frames must show the open palm); 'lost'
+    (nothing explained the silhouette and no open palm to restart from); 'no hand';
+    'unreadable'."""
 
     index: int
     status: str
@@ -343,29 +347,23 @@ def posterior(log_prior: NDArray[np.float64], log_lik: NDArray[np.float64]) -> N
 
 
 def backtrack(parents: Sequence[Sequence[int | None]], last: int) -> list[int]:
-    """Follow parent pointers back from hypothesis ``last`` of the final frame.
+    """Follow parent pointers back from hypothesis ``last`` of the final frame (fig. 2.30).
 
-    ``parents[k][j]`` is the parent (index into frame ``k-1``) of hypothesis ``j`` at frame
-    ``k``, or None where a track (re)starts. Frames before a restart keep their own best
-    path, found by backtracking from their best (index 0) hypothesis. Returns one index per
-    frame (-1 for frames with no hypothesis).
+    ``parents[k][j]`` is the parent of hypothesis ``j`` at frame ``k``: an index into the
+    most recent earlier frame that has hypotheses (frames without any — no hand, unreadable
+    — are skipped), or None where a track (re)starts. Before a restart the path goes on
+    from that segment's best final hypothesis (index 0). Returns one index per frame, -1
+    for frames with no hypothesis.
     """
-    n = len(parents)
-    path = [-1] * n
-    k, j = n - 1, last
-    while k >= 0:
+    path = [-1] * len(parents)
+    j: int | None = last
+    for k in range(len(parents) - 1, -1, -1):
         if not parents[k]:
-            path[k] = -1
-            k -= 1
-            j = 0
             continue
-        if j is None or j < 0 or j >= len(parents[k]):
+        if j is None or not 0 <= j < len(parents[k]):
             j = 0
         path[k] = j
         j = parents[k][j]
-        k -= 1
-        if j is None:
-            j = 0
     return path
 
 
@@ -554,13 +552,11 @@ def initialise(
     centroid = np.mean([features.protrusions[i].base for i in fingers[1:]], axis=0)
     axis = centroid - wrist
     # calibrate: the same measurement on the model's own open-palm rendering
-    cal_pose = open_pose((0.0, 0.0))
     phi = float(np.arctan2(axis[0], -axis[1]))
     ratio = _palm_axis_ratio(base, side)
     c_scale = float(np.linalg.norm(axis)) / ratio
     shape = base.scaled(c_scale / base.palm_length)
     pose = open_pose(wrist, phi)
-    del cal_pose
     shape, pose = _fit_overlap(shape, pose, mask)
     # finger lengths from the stretched fingers
     pts = hand_points(shape, pose)
@@ -680,6 +676,7 @@ class RoughTracker:
         t0 = time.perf_counter()
         index = len(self.frames)
         if mask is None:
+            self._history = [] if len(self._gap_frames()) >= 2 else self._history
             return self._record(FrameResult(index, "unreadable", (), 0, 0.0, error or ""))
         try:
             feats = extract_features(mask, self._last_wrist, self.config.features)
@@ -1243,7 +1240,7 @@ class RoughTracker:
             # explanation of the same image, e.g. folded vs hidden behind a neighbour)
             tips = pts[f][idx, 3, :2]
             chosen: list[int] = []
-            for n, j in enumerate(idx):
+            for n in range(len(idx)):
                 if all(
                     np.linalg.norm(tips[n] - tips[m]) > cfg.distinct_tip * shape.palm_length
                     for m in chosen
@@ -1339,9 +1336,8 @@ def track_masks(
     base: HandShape | None = None,
     errors: Iterable[str | None] | None = None,
 ) -> Iterator[FrameResult]:
-    """Run the tracker over a sequence of masks, yielding each frame's result; the tracker
-    itself (for :meth:`RoughTracker.result`) is ``track_masks.tracker`` of the generator's
-    first frame — use :class:`RoughTracker` directly when the tree is needed."""
+    """Run the tracker over a sequence of masks, yielding each frame's result (use
+    :class:`RoughTracker` directly when the tree and the smoothed path are needed)."""
     tracker = RoughTracker(config, base)
     errs = iter(errors) if errors is not None else None
     for mask in masks:

@@ -1,0 +1,632 @@
+"""Stage 1 end to end: ``artipose track INPUT --out DIR`` (SPEC sec. 2).
+
+:func:`run_track` reads INPUT (a folder of silhouette images, one image or a video) with
+:func:`artipose.frames.read_frames`, feeds every frame's mask to
+:class:`artipose.rough.RoughTracker` (an unreadable frame as ``None`` with its reason, so the
+sequence goes on), and writes into DIR, every file atomically:
+
+``poses.json``
+    :func:`poses_json`: the hand shape found on the first frame, and per frame its status,
+    note, tracker seconds, candidates scored and the kept hypotheses (posterior, parent,
+    pose, palm, finger angles in degrees, the 21 image keypoints, part scores, feature
+    assignment), the index of the smoothed best path's hypothesis, and the smoothed path
+    itself (``smoothed_path``).
+``overlay.mp4``, ``overlay.png``
+    The input with the outline of the model at the smoothed path's pose and its 21
+    keypoints (the true keypoints too when ``truth.json`` is beside INPUT); the PNG is a
+    strip of a subsample. A frame without an estimate shows the input only.
+``beam_tree.png``
+    The kept hypotheses and their parents over time (thesis fig. 2.30). Frames without
+    hypotheses are left out of the figure (their columns are empty), because
+    :func:`artipose.trackviz.plot_beam_tree` refuses a frame with no hypotheses; the
+    x axis keeps the true frame numbers. Not written when no frame has a hypothesis.
+``metrics.json``, ``metrics.csv``, ``errors.png``
+    Only when ``truth.json`` is beside INPUT (:func:`artipose.frames.truth_path`):
+    :func:`evaluate_track` for the smoothed path and for the per-frame best hypothesis,
+    one CSV row per frame, and the per-frame keypoint error of both paths.
+
+Files of these names left in DIR by an earlier run and not written by this one (the
+metrics of a run with truth, the tree of a run that had hypotheses) are removed, so DIR
+always describes one run.
+
+Parent pointers: :class:`artipose.rough.RoughTracker` predicts from the last frame that
+has hypotheses, so after frames without any (no hand, unreadable) a hypothesis' parent
+indexes that earlier frame's hypotheses, not the empty previous frame's.
+``poses.json`` records it as ``parent_frame`` beside ``parent``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .hand import ANGLE_NAMES, KEYPOINT_NAMES, HandShape, palm_rotation
+from .rough import FrameResult, RoughTracker, Track, TrackConfig
+
+__all__ = [
+    "LOST_THRESHOLD",
+    "TrackReport",
+    "FrameInfo",
+    "run_track",
+    "evaluate_track",
+    "poses_json",
+]
+
+LOST_THRESHOLD = 0.25
+"""A frame is lost when its mean keypoint error exceeds this many (true) palm lengths."""
+
+_STRIP_TILES = 32  # at most this many frames in overlay.png (4 rows of 8)
+_OUTPUTS = (
+    "poses.json",
+    "metrics.json",
+    "metrics.csv",
+    "errors.png",
+    "beam_tree.png",
+    "overlay.mp4",
+    "overlay.png",
+)
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """What :func:`run_track` keeps of an input frame: its index, its name (file name or
+    ``'frame k'``), the image size ``(width, height)`` (None if unreadable) and the read
+    error (None if it was read)."""
+
+    index: int
+    name: str
+    size: tuple[int, int] | None = None
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class TrackReport:
+    """The result of :func:`run_track`: the output folder, the number of frames, the
+    files written (names in DIR, in the order written), the metrics (None without
+    ``truth.json``) and a short summary (``frames``, ``statuses`` counts,
+    ``seconds_per_frame``, ``candidates_per_frame``, ``hypotheses_per_frame``, ``input``,
+    ``beam``, ``side``, ``truth``)."""
+
+    out_dir: Path
+    frames: int
+    written: tuple[str, ...]
+    metrics: dict[str, Any] | None
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _keypoints(shape: HandShape, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(21, 2) image keypoints (u, v) of one pose."""
+    from .render import projected_keypoints
+
+    return projected_keypoints(shape, pose)[0]
+
+
+def _angles_deg(pose: NDArray[np.float64]) -> dict[str, float]:
+    return {n: math.degrees(float(a)) for n, a in zip(ANGLE_NAMES, pose[5:], strict=True)}
+
+
+def _palm(pose: NDArray[np.float64]) -> dict[str, float]:
+    """Wrist (px) and palm orientation (degrees) of a pose."""
+    return {
+        "wrist_u": float(pose[0]),
+        "wrist_v": float(pose[1]),
+        "phi": math.degrees(float(pose[2])),
+        "psi": math.degrees(float(pose[3])),
+        "chi": math.degrees(float(pose[4])),
+    }
+
+
+def _parent_frames(track: Track) -> list[int | None]:
+    """For each frame, the frame its hypotheses' parents index: the last earlier frame
+    with hypotheses (None for the first such frame)."""
+    out: list[int | None] = []
+    last: int | None = None
+    for k, fr in enumerate(track.frames):
+        out.append(last)
+        if fr.hypotheses:
+            last = k
+    return out
+
+
+def _best_pose(track: Track, k: int, which: str) -> NDArray[np.float64] | None:
+    """The pose of frame ``k`` on the ``'smoothed'`` path or the ``'per_frame'`` best."""
+    fr = track.frames[k]
+    if not fr.hypotheses:
+        return None
+    j = track.best[k] if which == "smoothed" else 0
+    if not 0 <= j < len(fr.hypotheses):
+        return None
+    return fr.hypotheses[j].pose
+
+
+def _rotation_angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """Angle (degrees) of the rotation ``a^T b`` between two rotation matrices."""
+    c = (np.trace(a.T @ b) - 1.0) / 2.0
+    return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def _frame_errors(track: Track, truth: dict[str, Any], which: str) -> list[dict[str, Any]]:
+    """Per truth-matched frame: keypoint error px / rel, angle error, palm error (None
+    without an estimate)."""
+    palm_length = float(truth["palm_length"])
+    frames = truth["frames"]
+    rows = []
+    for k in range(min(len(track.frames), len(frames))):
+        pose = _best_pose(track, k, which) if track.shape is not None else None
+        row: dict[str, Any] = {"index": k, "px": None, "rel": None, "angle": None, "palm": None}
+        if pose is not None:
+            true_pose = np.asarray(frames[k]["pose"], float)
+            kp_true = np.asarray(frames[k]["keypoints_2d"], float)
+            kp = _keypoints(track.shape, pose)
+            px = float(np.linalg.norm(kp - kp_true, axis=1).mean())
+            row["px"] = px
+            row["rel"] = px / palm_length
+            row["angle"] = math.degrees(float(np.abs(pose[5:] - true_pose[5:]).mean()))
+            row["palm"] = _rotation_angle_deg(
+                palm_rotation(pose[2:5]), palm_rotation(true_pose[2:5])
+            )
+        rows.append(row)
+    return rows
+
+
+def _summarise(rows: list[dict[str, Any]], palm_length: float) -> dict[str, Any]:
+    est = [r for r in rows if r["px"] is not None]
+    lost = [r["index"] for r in rows if r["px"] is None or r["rel"] > LOST_THRESHOLD]
+
+    def mean(key: str) -> float | None:
+        return float(np.mean([r[key] for r in est])) if est else None
+
+    return {
+        "mean_keypoint_error_px": mean("px"),
+        "mean_keypoint_error_rel": mean("rel"),
+        "mean_joint_angle_error_deg": mean("angle"),
+        "palm_orientation_error_deg": mean("palm"),
+        "lost_frames": len(lost),
+        "lost_frame_indices": lost,
+        "frames": len(rows),
+        "estimated_frames": len(est),
+    }
+
+
+def evaluate_track(
+    track: Track, truth: dict[str, Any], *, beam: int | None = None
+) -> dict[str, Any]:
+    """The ``metrics.json`` of a track against the ground truth of
+    :func:`artipose.handsim.load_truth`.
+
+    For the smoothed best path (``'smoothed'``: ``track.best``) and for the per-frame best
+    (``'per_frame'``: hypothesis 0, the highest posterior, of each frame):
+
+    * ``mean_keypoint_error_px``: mean over the frames with an estimate and the 21
+      keypoints of the image distance to the true ``keypoints_2d``;
+    * ``mean_keypoint_error_rel``: the same in true palm lengths;
+    * ``mean_joint_angle_error_deg``: mean absolute difference of the 20 finger angles;
+    * ``palm_orientation_error_deg``: mean angle of the rotation ``R_est^T R_true``
+      (:func:`artipose.hand.palm_rotation` of ``pose[2:5]``);
+    * ``lost_frames`` / ``lost_frame_indices``: frames whose mean keypoint error exceeds
+      :data:`LOST_THRESHOLD` palm lengths, and frames with no estimate;
+    * ``frames`` (frames compared: those both in the track and in the truth, by index)
+      and ``estimated_frames``.
+
+    Means are None when no frame has an estimate. Top level: ``seconds_per_frame`` and
+    ``candidates_per_frame`` (means of the tracker's own per-frame numbers), the truth's
+    ``scenario`` and ``seed``, ``beam`` (as given: a Track does not record it),
+    ``palm_length`` (true, px), ``lost_threshold_rel``, and ``frames`` of the track.
+    """
+    palm_length = float(truth["palm_length"])
+    secs = [fr.seconds for fr in track.frames]
+    cands = [fr.candidates for fr in track.frames]
+    return {
+        "scenario": truth.get("scenario"),
+        "seed": truth.get("seed"),
+        "beam": beam,
+        "frames": len(track.frames),
+        "truth_frames": len(truth["frames"]),
+        "palm_length": palm_length,
+        "lost_threshold_rel": LOST_THRESHOLD,
+        "seconds_per_frame": float(np.mean(secs)) if secs else None,
+        "candidates_per_frame": float(np.mean(cands)) if cands else None,
+        "smoothed": _summarise(_frame_errors(track, truth, "smoothed"), palm_length),
+        "per_frame": _summarise(_frame_errors(track, truth, "per_frame"), palm_length),
+    }
+
+
+# ----------------------------------------------------------------------------- poses.json
+
+
+def _shape_json(shape: HandShape | None) -> dict[str, Any] | None:
+    if shape is None:
+        return None
+    return {
+        "side": shape.side,
+        "palm_length": float(shape.palm_length),
+        "palm_half_thickness": float(shape.palm_half_thickness),
+        "lengths": shape.lengths,
+        "radii": shape.radii,
+        "bases": shape.bases,
+    }
+
+
+def _features_json(fr: FrameResult) -> dict[str, Any] | None:
+    f = fr.features
+    if f is None:
+        return None
+    return {
+        "protrusions": len(f.protrusions),
+        "wrist": None if f.wrist is None else [float(v) for v in f.wrist],
+        "wrist_from_fallback": bool(f.wrist_from_fallback),
+    }
+
+
+def poses_json(
+    track: Track,
+    frames_info: Sequence[FrameInfo] | None,
+    config: TrackConfig,
+    *,
+    input_path: str | os.PathLike[str] | None = None,
+) -> dict[str, Any]:
+    """The ``poses.json`` content of a track.
+
+    ``frames_info[k]`` names frame k (None or shorter: ``'frame k'``). Units: ``pose`` is
+    the raw (25,) vector (px, radians; layout of :mod:`artipose.hand`); ``palm`` gives the
+    wrist in px and ``phi, psi, chi`` in degrees; ``angles_deg`` the 20 finger angles in
+    degrees; ``keypoints`` (21, 2) image (u, v) px in ``keypoint_names`` order.
+    ``parent`` indexes the hypotheses of frame ``parent_frame`` (see the module notes).
+    """
+    shape = track.shape
+    info = list(frames_info or [])
+    parent_frames = _parent_frames(track)
+    frames = []
+    smoothed = []
+    for k, fr in enumerate(track.frames):
+        fi = info[k] if k < len(info) else FrameInfo(k, f"frame {k}")
+        hyps = []
+        for h in fr.hypotheses:
+            hyps.append(
+                {
+                    "posterior": float(h.posterior),
+                    "parent": h.parent,
+                    "parent_frame": None if h.parent is None else parent_frames[k],
+                    "pose": h.pose,
+                    "palm": _palm(h.pose),
+                    "angles_deg": _angles_deg(h.pose),
+                    "keypoints": None if shape is None else _keypoints(shape, h.pose),
+                    "scores": dict(h.scores),
+                    "assignment": list(h.assignment),
+                }
+            )
+        best = int(track.best[k]) if k < len(track.best) else -1
+        if not 0 <= best < len(fr.hypotheses):
+            best = -1
+        frames.append(
+            {
+                "index": k,
+                "name": fi.name,
+                "status": fr.status,
+                "note": fr.note,
+                "seconds": float(fr.seconds),
+                "candidates": int(fr.candidates),
+                "features": _features_json(fr),
+                "hypotheses": hyps,
+                "best": best,
+            }
+        )
+        if best >= 0:
+            smoothed.append(
+                {
+                    "index": k,
+                    "hypothesis": best,
+                    "keypoints": hyps[best]["keypoints"],
+                    "angles_deg": hyps[best]["angles_deg"],
+                }
+            )
+        else:
+            smoothed.append({"index": k, "hypothesis": None, "keypoints": None, "angles_deg": None})
+    return {
+        "input": None if input_path is None else os.fspath(input_path),
+        "beam": config.beam,
+        "side": config.side,
+        "units": {
+            "pose": "wrist px, angles radians",
+            "palm": "wrist px, phi psi chi degrees",
+            "angles_deg": "degrees",
+            "keypoints": "image px (u, v)",
+        },
+        "shape": _shape_json(shape),
+        "angle_names": list(ANGLE_NAMES),
+        "keypoint_names": list(KEYPOINT_NAMES),
+        "frames": frames,
+        "smoothed_path": smoothed,
+    }
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _fit_image(image: NDArray | None, size: tuple[int, int]) -> NDArray[np.uint8]:
+    """(H, W) or (H, W, 3) uint8 input cropped / padded with black to ``size`` (w, h);
+    black for an unreadable frame."""
+    w, h = size
+    if image is None:
+        return np.zeros((h, w), np.uint8)
+    img = np.asarray(image)
+    if img.shape[:2] == (h, w):
+        return img
+    out = np.zeros((h, w, *img.shape[2:]), img.dtype)
+    hh, ww = min(h, img.shape[0]), min(w, img.shape[1])
+    out[:hh, :ww] = img[:hh, :ww]
+    return out
+
+
+def _overlays(
+    input_path: str | os.PathLike[str],
+    as_mask: bool,
+    track: Track,
+    size: tuple[int, int],
+    truth: dict[str, Any] | None,
+    progress: bool,
+) -> Iterator[tuple[int, NDArray[np.uint8]]]:
+    """(index, overlay) of every tracked frame, the input read a second time (so that no
+    frame is held in memory while tracking)."""
+    from .frames import read_frames
+    from .render import image_window, render_masks
+    from .trackviz import overlay_image
+
+    w, h = size
+    window = image_window(w, h)
+    n = len(track.frames)
+    seen = 0
+    bar = _bar(n, "overlay", progress)
+    try:
+        for frame in read_frames(input_path, as_mask=as_mask):
+            k = frame.index
+            if k >= n:
+                break
+            image = _fit_image(frame.image, size)
+            pose = _best_pose(track, k, "smoothed") if track.shape is not None else None
+            model = kp = None
+            if pose is not None:
+                model = render_masks(track.shape, pose, window)[0]
+                kp = _keypoints(track.shape, pose)
+            tkp = None
+            if truth is not None and k < len(truth["frames"]):
+                tkp = np.asarray(truth["frames"][k]["keypoints_2d"], float)
+            seen += 1
+            bar.update(1)
+            yield k, overlay_image(image, model, kp, truth_keypoints=tkp)
+        for k in range(seen, n):  # the input came out shorter on the second reading
+            yield k, overlay_image(np.zeros((h, w), np.uint8), None, None)
+    finally:
+        bar.close()
+
+
+def _bar(total: int | None, desc: str, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, disable=not progress)
+
+
+def _plot_errors(
+    path: Path, rows: dict[str, list[dict[str, Any]]], statuses: Sequence[str], title: str
+) -> None:
+    """Per-frame mean keypoint error (palm lengths) of both paths, the lost line, and
+    the frames without an estimate marked at the bottom."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .output import atomic_path
+
+    n = len(statuses)
+    fig, ax = plt.subplots(figsize=(float(np.clip(3.0 + 0.08 * n, 6.0, 16.0)), 3.2))
+    styles = {"smoothed": ("tab:red", "-", "smoothed best path"),
+              "per_frame": ("tab:blue", "--", "per-frame best")}  # fmt: skip
+    for key, (colour, ls, label) in styles.items():
+        xs = [r["index"] for r in rows[key]]
+        ys = [np.nan if r["rel"] is None else r["rel"] for r in rows[key]]
+        ax.plot(xs, ys, ls, color=colour, marker="o", ms=2.5, lw=1.2, label=label)
+    ax.axhline(LOST_THRESHOLD, color="0.3", lw=0.8, ls=":", label=f"lost ({LOST_THRESHOLD})")
+    missing = [r["index"] for r in rows["smoothed"] if r["rel"] is None]
+    if missing:
+        ax.plot(missing, np.zeros(len(missing)), "kx", ms=4, label="no estimate")
+    ax.set_xlabel("frame")
+    ax.set_ylabel("mean keypoint error / palm length")
+    top = max([r["rel"] for key in rows for r in rows[key] if r["rel"] is not None], default=0.0)
+    ax.set_ylim(0.0, max(1.2 * LOST_THRESHOLD, 1.05 * top))
+    ax.set_xlim(-0.5, max(n - 0.5, 0.5))
+    ax.grid(alpha=0.25, lw=0.5)
+    ax.legend(fontsize=7, loc="upper left", frameon=False)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def _write_csv(path: Path, track: Track, rows: dict[str, list[dict[str, Any]]]) -> None:
+    from .output import atomic_path
+
+    def cell(v: float | None) -> str:
+        return "" if v is None else f"{v:.6g}"
+
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        out = csv.writer(fh)
+        out.writerow(
+            [
+                "index",
+                "status",
+                "smoothed_error_px",
+                "smoothed_error_rel",
+                "per_frame_error_px",
+                "per_frame_error_rel",
+                "hypotheses",
+            ]
+        )
+        for k, fr in enumerate(track.frames):
+            s = rows["smoothed"][k] if k < len(rows["smoothed"]) else {"px": None, "rel": None}
+            p = rows["per_frame"][k] if k < len(rows["per_frame"]) else {"px": None, "rel": None}
+            out.writerow(
+                [
+                    k,
+                    fr.status,
+                    cell(s["px"]),
+                    cell(s["rel"]),
+                    cell(p["px"]),
+                    cell(p["rel"]),
+                    len(fr.hypotheses),
+                ]
+            )
+
+
+def _beam_tree(path: Path, track: Track, title: str) -> bool:
+    """Write beam_tree.png from the frames that have hypotheses; False if none has."""
+    from .trackviz import plot_beam_tree
+
+    keep = [k for k, fr in enumerate(track.frames) if fr.hypotheses]
+    if not keep:
+        return False
+    tree = [[(float(h.posterior), h.parent) for h in track.frames[k].hypotheses] for k in keep]
+    best = [track.best[k] if 0 <= track.best[k] < len(tree[i]) else 0 for i, k in enumerate(keep)]
+    plot_beam_tree(path, tree, best, frame_numbers=keep, title=title)
+    return True
+
+
+# ----------------------------------------------------------------------------- run_track
+
+
+def run_track(
+    input_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    beam: int = 5,
+    side: str = "right",
+    as_mask: bool = False,
+    progress: bool = True,
+    config: TrackConfig | None = None,
+) -> TrackReport:
+    """Track the hand of INPUT and write the results into ``out_dir`` (module notes).
+
+    ``beam``, ``side``: hypotheses kept per frame and the hand; ``config`` gives every other
+    tracker setting (its ``beam`` and ``side`` are replaced by these arguments).
+    ``as_mask``: the images are masks already (nonzero = hand), otherwise Otsu
+    segmentation (:func:`artipose.frames.segment`). ``progress``: tqdm bars on stderr.
+
+    A missing or unreadable INPUT, an input with no frames, or a broken ``truth.json``
+    raises :class:`artipose.modelfile.InputError` (one line) before anything is written;
+    a frame that cannot be read is tracked as ``'unreadable'`` and the sequence goes on.
+    """
+    from .frames import count_frames, read_frames, truth_path
+    from .handsim import load_truth
+    from .modelfile import InputError
+    from .output import write_json
+
+    cfg = replace(config or TrackConfig(), beam=beam, side=side)
+    frames_iter = read_frames(input_path, as_mask=as_mask)  # checks INPUT at once
+    tpath = truth_path(input_path)
+    truth = load_truth(tpath) if tpath is not None else None
+    total = count_frames(input_path) if progress else None
+
+    tracker = RoughTracker(cfg)
+    info: list[FrameInfo] = []
+    size: tuple[int, int] | None = None
+    bar = _bar(total, "track", progress)
+    try:
+        for frame in frames_iter:
+            fsize = None
+            if frame.image is not None:
+                fsize = (int(frame.image.shape[1]), int(frame.image.shape[0]))
+                size = size or fsize
+            info.append(FrameInfo(frame.index, frame.name, fsize, frame.error))
+            if frame.mask is None:
+                res = tracker.step(None, frame.error or "unreadable")
+            else:
+                res = tracker.step(frame.mask)
+            bar.set_postfix_str(f"{res.status}, {len(res.hypotheses)} hyp", refresh=False)
+            bar.update(1)
+    finally:
+        bar.close()
+    if not info:
+        raise InputError(f"{os.fspath(input_path)}: no frames")
+    track = tracker.result()
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[str] = []
+    title = Path(os.fspath(input_path)).name
+
+    write_json(out / "poses.json", poses_json(track, info, cfg, input_path=input_path))
+    written.append("poses.json")
+
+    metrics = None
+    if truth is not None:
+        metrics = evaluate_track(track, truth, beam=cfg.beam)
+        metrics["input"] = os.fspath(input_path)
+        metrics["side"] = cfg.side
+        write_json(out / "metrics.json", metrics)
+        written.append("metrics.json")
+        rows = {w: _frame_errors(track, truth, w) for w in ("smoothed", "per_frame")}
+        _write_csv(out / "metrics.csv", track, rows)
+        written.append("metrics.csv")
+        _plot_errors(out / "errors.png", rows, [fr.status for fr in track.frames], title)
+        written.append("errors.png")
+
+    if _beam_tree(out / "beam_tree.png", track, title):
+        written.append("beam_tree.png")
+
+    if size is None:  # not one frame could be read: nothing to draw on
+        size = (320, 240)
+    from .trackviz import write_overlay_strip, write_overlay_video
+
+    every = max(1, math.ceil(len(track.frames) / _STRIP_TILES))
+    strip: list[NDArray[np.uint8]] = []
+    labels: list[str] = []
+
+    def video_frames() -> Iterator[NDArray[np.uint8]]:
+        for k, img in _overlays(input_path, as_mask, track, size, truth, progress):
+            if k % every == 0:
+                strip.append(img)
+                labels.append(f"{k}: {track.frames[k].status}")
+            yield img
+
+    fps = float(truth.get("fps", 10)) if truth is not None else 10.0
+    write_overlay_video(out / "overlay.mp4", video_frames(), fps=fps)
+    written.append("overlay.mp4")
+    write_overlay_strip(out / "overlay.png", strip, every=1, labels=labels)
+    written.append("overlay.png")
+
+    for name in _OUTPUTS:  # left by an earlier run into DIR
+        if name not in written:
+            (out / name).unlink(missing_ok=True)
+
+    statuses: dict[str, int] = {}
+    for fr in track.frames:
+        statuses[fr.status] = statuses.get(fr.status, 0) + 1
+    summary = {
+        "input": os.fspath(input_path),
+        "beam": cfg.beam,
+        "side": cfg.side,
+        "frames": len(track.frames),
+        "statuses": statuses,
+        "seconds_per_frame": float(np.mean([fr.seconds for fr in track.frames])),
+        "candidates_per_frame": float(np.mean([fr.candidates for fr in track.frames])),
+        "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
+        "truth": None if tpath is None else os.fspath(tpath),
+    }
+    return TrackReport(out, len(track.frames), tuple(written), metrics, summary)

@@ -1,0 +1,418 @@
+"""Stage 1 end to end: ``artipose track`` (artipose.track, artipose.cli) on short simulated
+sequences, the metrics of evaluate_track on known tracks, and bad inputs."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import shutil
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from artipose.cli import main
+from artipose.frames import count_frames
+from artipose.hand import ANGLE_NAMES, KEYPOINT_NAMES
+from artipose.handsim import load_truth, make_hand_sequence, write_sequence
+from artipose.rough import FrameResult, Hypothesis, Track
+from artipose.track import LOST_THRESHOLD, evaluate_track, run_track
+
+OUTPUTS = (
+    "poses.json",
+    "overlay.mp4",
+    "overlay.png",
+    "beam_tree.png",
+    "metrics.json",
+    "metrics.csv",
+    "errors.png",
+)
+
+
+def track(*argv: str) -> tuple[int, str, str]:
+    """``artipose track ...``: exit code, stdout, stderr."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["track", *argv])
+    return code, out.getvalue(), err.getvalue()
+
+
+def error_line(err: str) -> str:
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("artipose: error: "), err
+    return lines[0]
+
+
+def poses(out: Path) -> dict:
+    return json.loads((out / "poses.json").read_text())
+
+
+def write_png(path: Path, mask: np.ndarray) -> None:
+    iio.imwrite(path, np.where(mask, 255, 0).astype(np.uint8), extension=".png")
+
+
+@pytest.fixture(scope="module")
+def seq():
+    return make_hand_sequence("finger-bend", 0, frames=6)
+
+
+@pytest.fixture(scope="module")
+def sim_dir(seq, tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("finger-bend")
+    write_sequence(seq, d, progress=False)
+    return d
+
+
+@pytest.fixture(scope="module")
+def main_run(sim_dir, tmp_path_factory) -> tuple[int, str, Path]:
+    out = tmp_path_factory.mktemp("run") / "out"
+    code, stdout, _ = track(str(sim_dir), "--out", str(out), "--beam", "2")
+    return code, stdout, out
+
+
+@pytest.fixture(scope="module")
+def small_dir(seq, tmp_path_factory) -> Path:
+    """The first 3 frames, without truth.json."""
+    d = tmp_path_factory.mktemp("small")
+    for i in range(3):
+        write_png(d / f"{i:04d}.png", seq.masks[i])
+    return d
+
+
+# ------------------------------------------------------------------------------ the run
+
+
+def test_track_writes_every_file(main_run, seq):
+    code, stdout, out = main_run
+    assert code == 0
+    for name in OUTPUTS:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert (out / "overlay.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert count_frames(out / "overlay.mp4", exact=True) == seq.frames
+    assert "6 frames" in stdout and "smoothed path" in stdout and "per-frame best" in stdout
+    assert "lost 0 of 6 frames" in stdout and "s per frame" in stdout
+    assert "wrote poses.json" in stdout and "overlay.mp4" in stdout
+
+
+def test_poses_json_is_consistent(main_run, seq):
+    _, _, out = main_run
+    data = poses(out)
+    assert data["beam"] == 2 and data["side"] == "right"
+    assert data["angle_names"] == list(ANGLE_NAMES)
+    assert data["keypoint_names"] == list(KEYPOINT_NAMES)
+    shape = data["shape"]
+    assert np.array(shape["lengths"]).shape == (5, 3) and np.array(shape["radii"]).shape == (5, 3)
+    assert shape["palm_length"] == pytest.approx(seq.shape.palm_length, rel=0.25)
+    frames = data["frames"]
+    assert [f["index"] for f in frames] == list(range(seq.frames))
+    assert [f["name"] for f in frames] == [f"{i:04d}.png" for i in range(seq.frames)]
+    assert frames[0]["status"] == "initialised"
+    previous: list = []
+    for k, fr in enumerate(frames):
+        hyps = fr["hypotheses"]
+        assert 1 <= len(hyps) <= 2
+        assert sum(h["posterior"] for h in hyps) == pytest.approx(1.0, abs=1e-6)
+        assert fr["candidates"] > 0 and fr["seconds"] > 0
+        for h in hyps:
+            pose = np.array(h["pose"])
+            assert pose.shape == (25,)
+            kp = np.array(h["keypoints"])
+            assert kp.shape == (21, 2) and np.isfinite(kp).all()
+            assert kp[0] == pytest.approx(pose[:2])  # keypoint 0 is the wrist
+            assert list(h["angles_deg"]) == list(ANGLE_NAMES)
+            assert list(h["angles_deg"].values()) == pytest.approx(np.degrees(pose[5:]))
+            assert h["palm"]["wrist_u"] == pytest.approx(pose[0])
+            assert h["palm"]["psi"] == pytest.approx(math.degrees(pose[3]))
+            assert len(h["assignment"]) == 5
+            if k == 0:
+                assert h["parent"] is None
+            else:
+                assert h["parent_frame"] == k - 1  # no gap in this sequence
+                assert 0 <= h["parent"] < len(previous)
+        assert 0 <= fr["best"] < len(hyps)
+        sp = data["smoothed_path"][k]
+        assert sp["index"] == k and sp["hypothesis"] == fr["best"]
+        assert sp["keypoints"] == hyps[fr["best"]]["keypoints"]
+        assert sp["angles_deg"] == hyps[fr["best"]]["angles_deg"]
+        previous = hyps
+    # the smoothed path follows parent pointers back from the last frame
+    for k in range(len(frames) - 1, 0, -1):
+        best = frames[k]["hypotheses"][frames[k]["best"]]
+        assert best["parent"] == frames[k - 1]["best"]
+
+
+def test_metrics_of_the_run(main_run, seq):
+    _, _, out = main_run
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["scenario"] == "finger-bend" and m["seed"] == 0 and m["beam"] == 2
+    assert m["seconds_per_frame"] > 0 and m["candidates_per_frame"] > 0
+    for key in ("smoothed", "per_frame"):
+        r = m[key]
+        assert r["frames"] == seq.frames
+        # the opening frames of finger-bend are easy: the tracker must follow them
+        assert r["lost_frames"] == 0 and r["lost_frame_indices"] == []
+        assert 0 < r["mean_keypoint_error_rel"] < 0.15
+        assert r["mean_keypoint_error_px"] == pytest.approx(
+            r["mean_keypoint_error_rel"] * seq.shape.palm_length
+        )
+    rows = (out / "metrics.csv").read_text().splitlines()
+    assert rows[0].split(",") == [
+        "index",
+        "status",
+        "smoothed_error_px",
+        "smoothed_error_rel",
+        "per_frame_error_px",
+        "per_frame_error_rel",
+        "hypotheses",
+    ]
+    assert len(rows) == 1 + seq.frames
+    cells = [r.split(",") for r in rows[1:]]
+    assert [c[1] for c in cells] == [f["status"] for f in poses(out)["frames"]]
+    mean_rel = np.mean([float(c[3]) for c in cells])
+    assert mean_rel == pytest.approx(m["smoothed"]["mean_keypoint_error_rel"], rel=1e-4)
+
+
+# ------------------------------------------------------------------------------ metrics
+
+
+def _fake_track(shape, frames_hyps, best) -> Track:
+    frames = tuple(
+        FrameResult(k, "ok" if hyps else "no hand", tuple(hyps), 10 * k, 0.5)
+        for k, hyps in enumerate(frames_hyps)
+    )
+    return Track(frames, shape, tuple(best))
+
+
+def _hyp(pose, parent, posterior=1.0) -> Hypothesis:
+    return Hypothesis(np.asarray(pose, float), posterior, parent, {}, (0, 1, 2, 3, 4))
+
+
+def _chain(poses) -> list[list[Hypothesis]]:
+    """One hypothesis per frame, each the child of the previous one."""
+    return [[_hyp(p, None if k == 0 else 0)] for k, p in enumerate(poses)]
+
+
+def test_evaluate_track_on_the_truth_and_shifted(seq, sim_dir):
+    truth = load_truth(sim_dir / "truth.json")
+    n, c = seq.frames, seq.shape.palm_length
+    exact = _fake_track(seq.shape, _chain(seq.poses), [0] * n)
+    m = evaluate_track(exact, truth, beam=1)
+    assert m["beam"] == 1 and m["frames"] == n
+    assert m["seconds_per_frame"] == pytest.approx(0.5)
+    assert m["candidates_per_frame"] == pytest.approx(10 * (n - 1) / 2)
+    for key in ("smoothed", "per_frame"):
+        r = m[key]
+        assert r["mean_keypoint_error_px"] == pytest.approx(0.0, abs=1e-9)
+        assert r["mean_joint_angle_error_deg"] == pytest.approx(0.0, abs=1e-9)
+        assert r["palm_orientation_error_deg"] == pytest.approx(0.0, abs=1e-5)
+        assert r["lost_frames"] == 0 and r["frames"] == n
+
+    shifted = seq.poses.copy()
+    shifted[:, 0] += 0.3 * c
+    m = evaluate_track(_fake_track(seq.shape, _chain(shifted), [0] * n), truth)
+    for key in ("smoothed", "per_frame"):
+        r = m[key]
+        assert r["mean_keypoint_error_rel"] == pytest.approx(0.3)
+        assert r["mean_keypoint_error_rel"] > LOST_THRESHOLD
+        assert r["lost_frames"] == n and r["lost_frame_indices"] == list(range(n))
+        assert r["mean_joint_angle_error_deg"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_evaluate_track_tells_the_two_paths_apart(seq, sim_dir):
+    """Hypothesis 0 is shifted off, hypothesis 1 is the truth and the smoothed path picks
+    it; frame 4 has no hypothesis; frame 1's psi is off by 30 degrees."""
+    truth = load_truth(sim_dir / "truth.json")
+    n, c = seq.frames, seq.shape.palm_length
+    hyps, best = [], []
+    for k, pose in enumerate(seq.poses):
+        if k == 4:
+            hyps.append([])
+            best.append(-1)
+            continue
+        off = pose.copy()
+        off[1] -= 0.4 * c
+        good = pose.copy()
+        if k == 1:
+            good[3] += math.radians(30.0)
+        hyps.append([_hyp(off, 0, 0.6), _hyp(good, 1, 0.4)])
+        best.append(1)
+    m = evaluate_track(_fake_track(seq.shape, hyps, best), truth)
+    assert m["per_frame"]["lost_frames"] == n
+    assert m["per_frame"]["mean_keypoint_error_rel"] == pytest.approx(0.4)
+    sm = m["smoothed"]
+    assert sm["lost_frame_indices"] == [4]  # no estimate
+    assert sm["estimated_frames"] == n - 1
+    assert sm["palm_orientation_error_deg"] == pytest.approx(30.0 / (n - 1), rel=1e-6)
+    assert 0 < sm["mean_keypoint_error_rel"] < LOST_THRESHOLD
+
+
+# ------------------------------------------------------------------------------ inputs
+
+
+def test_missing_input_is_one_line(tmp_path):
+    missing = tmp_path / "nowhere"
+    code, _, err = track(str(missing), "--out", str(tmp_path / "out"))
+    assert code == 2
+    assert str(missing) in error_line(err)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["junk.png", "notes.txt", "clip.mp4"])
+def test_not_an_image_or_video(tmp_path, name):
+    bad = tmp_path / name
+    bad.write_bytes(b"this is not an image\n" * 10)
+    code, _, err = track(str(bad), "--out", str(tmp_path / "out"))
+    assert code == 2
+    assert name in error_line(err)
+    assert not (tmp_path / "out").exists()
+
+
+def test_usage_errors(tmp_path, small_dir):
+    code, _, err = track(str(small_dir), "--out", str(tmp_path), "--beam", "0")
+    assert code == 2 and "positive" in error_line(err)
+    code, _, err = track(str(small_dir), "--out", str(tmp_path), "--hand", "both")
+    assert code == 2 and error_line(err)
+    (tmp_path / "file").write_text("x")
+    code, _, err = track(str(small_dir), "--out", str(tmp_path / "file"))
+    assert code == 2 and "not a directory" in error_line(err)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert main([]) == 2
+    assert "track" in error_line(err.getvalue())
+
+
+@pytest.fixture(scope="module")
+def damaged(seq, sim_dir, tmp_path_factory) -> Path:
+    """The sequence with frame 2 a corrupt PNG and frame 3 all black, tracked at beam 1."""
+    d = tmp_path_factory.mktemp("damaged")
+    for i in range(seq.frames):
+        shutil.copy(sim_dir / f"{i:04d}.png", d)
+    shutil.copy(sim_dir / "truth.json", d)
+    (d / "0002.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)
+    write_png(d / "0003.png", np.zeros_like(seq.masks[3]))
+    out = d.parent / "damaged-out"
+    code, _, err = track(str(d), "--out", str(out), "--beam", "1")
+    assert code == 0, err
+    return out
+
+
+def test_corrupt_frame_is_unreadable_and_the_run_goes_on(damaged, seq):
+    frames = poses(damaged)["frames"]
+    assert len(frames) == seq.frames
+    assert frames[2]["status"] == "unreadable" and frames[2]["hypotheses"] == []
+    assert frames[2]["note"] and frames[2]["best"] == -1
+    assert poses(damaged)["smoothed_path"][2]["hypothesis"] is None
+    assert frames[5]["status"] == "ok" and frames[5]["hypotheses"]
+    m = json.loads((damaged / "metrics.json").read_text())
+    assert {2, 3} <= set(m["smoothed"]["lost_frame_indices"])
+    assert m["smoothed"]["estimated_frames"] == seq.frames - 2
+    assert (damaged / "beam_tree.png").is_file()  # drawn without the empty frames
+    assert count_frames(damaged / "overlay.mp4", exact=True) == seq.frames
+
+
+def test_black_frame_is_no_hand_and_the_run_goes_on(damaged):
+    frames = poses(damaged)["frames"]
+    assert frames[3]["status"] == "no hand" and "no hand" in frames[3]["note"]
+    assert frames[3]["hypotheses"] == []
+    # frame 4 is predicted from frame 1, the last frame with hypotheses
+    assert frames[4]["status"] == "ok"
+    assert all(h["parent_frame"] == 1 for h in frames[4]["hypotheses"])
+    assert all(0 <= h["parent"] < len(frames[1]["hypotheses"]) for h in frames[4]["hypotheses"])
+
+
+def test_mask_option_on_binary_frames(small_dir, tmp_path):
+    plain, as_mask = tmp_path / "plain", tmp_path / "mask"
+    as_mask.mkdir()
+    (as_mask / "metrics.json").write_text("{}")  # stale, from an "earlier run"
+    report = run_track(small_dir, plain, beam=1, progress=False)
+    code, _, err = track(str(small_dir), "--out", str(as_mask), "--beam", "1", "--mask")
+    assert code == 0, err
+    assert report.metrics is None and report.frames == 3
+    assert "metrics.json" not in report.written and not (as_mask / "metrics.json").exists()
+    assert set(report.written) == {p.name for p in plain.iterdir()}
+    a, b = poses(plain)["frames"], poses(as_mask)["frames"]
+    assert [f["status"] for f in a] == [f["status"] for f in b] == ["initialised", "ok", "ok"]
+    for fa, fb in zip(a, b, strict=True):
+        assert [h["pose"] for h in fa["hypotheses"]] == [h["pose"] for h in fb["hypotheses"]]
+
+
+def test_left_hand(seq, tmp_path):
+    d = tmp_path / "left"
+    d.mkdir()
+    for i in range(3):
+        write_png(d / f"{i:04d}.png", seq.masks[i][:, ::-1])  # a mirrored right hand
+    code, _, err = track(str(d), "--out", str(tmp_path / "l"), "--beam", "1", "--hand", "left")
+    assert code == 0, err
+    left = poses(tmp_path / "l")
+    assert left["side"] == "left" and left["shape"]["side"] == "left"
+    assert [f["status"] for f in left["frames"]] == ["initialised", "ok", "ok"]
+    wrist_u = left["frames"][0]["hypotheses"][0]["palm"]["wrist_u"]
+    width = seq.image_size[0]
+    assert wrist_u == pytest.approx(width - 1 - seq.poses[0, 0], abs=0.15 * 60)
+    # the same frames as a right hand: the thumb is on the wrong side, nothing starts
+    code, _, err = track(str(d), "--out", str(tmp_path / "r"), "--beam", "1")
+    assert code == 0, err
+    right = poses(tmp_path / "r")
+    assert [f["status"] for f in right["frames"]] == ["waiting"] * 3
+    assert "wrong side" in right["frames"][0]["note"]
+
+
+def test_video_input(seq, sim_dir, tmp_path):
+    from artipose.trackviz import write_overlay_video
+
+    video = tmp_path / "hand.mp4"
+    grey = np.where(seq.masks[:4], 255, 0).astype(np.uint8)
+    rgb = [np.repeat(g[:, :, None], 3, axis=2) for g in grey]
+    write_overlay_video(video, rgb, fps=10)
+    shutil.copy(sim_dir / "truth.json", tmp_path)  # truth beside the video
+    out = tmp_path / "out"
+    code, stdout, err = track(str(video), "--out", str(out), "--beam", "1")
+    assert code == 0, err
+    data = poses(out)
+    assert [f["name"] for f in data["frames"]] == [f"frame {i}" for i in range(4)]
+    assert data["frames"][0]["status"] == "initialised"
+    assert all(f["hypotheses"] for f in data["frames"])
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["smoothed"]["frames"] == 4  # the frames of the video, not of truth.json
+    assert m["smoothed"]["mean_keypoint_error_rel"] < 0.15
+    assert "4 frames" in stdout
+
+
+def test_broken_truth_is_an_input_error_before_tracking(small_dir, tmp_path):
+    d = tmp_path / "seq"
+    shutil.copytree(small_dir, d)
+    (d / "truth.json").write_text("{not json")
+    code, _, err = track(str(d), "--out", str(tmp_path / "out"))
+    assert code == 2 and "truth.json" in error_line(err)
+    assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------------ bench
+
+
+def test_bench_stage1_section(tmp_path):
+    from artipose import bench
+
+    path = tmp_path / "bench.json"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        argv = ["--only", "track", "--track-frames", "1", "--track-beams", "1", "--no-pin"]
+        assert bench.main([*argv, "--json", str(path)]) == 0
+    text = out.getvalue()
+    assert "stage-1" in text and "stage-2" not in text
+    for name in ("wrist-rotation", "finger-bend", "sudden-occlusion", "random"):
+        assert name in text
+    data = json.loads(path.read_text())
+    assert data["results"] == [] and len(data["track"]) == 4
+    for t in data["track"]:
+        assert t["frames"] == 1 and t["beam"] == 1 and sum(t["statuses"].values()) == 1
+        assert t["wall_seconds"] >= t["seconds_per_frame_max"] > 0
+        assert t["candidates_per_frame_mean"] > 0
+    for argv in (["--track-frames", "-1"], ["--track-beams", "0"], ["--only", "track", "nope"]):
+        with pytest.raises(SystemExit) as stop, contextlib.redirect_stderr(io.StringIO()):
+            bench.main([*argv, "--no-pin"])
+        assert stop.value.code == 2
