@@ -46,7 +46,7 @@ from .hand import (
     palm_rotation,
     pose_limits,
 )
-from .render import Window, _capsule_distance2, batch_window, render_masks
+from .render import Window, batch_window, palm_halfplanes, render_masks
 from .silhouette import FeatureConfig, Features, Protrusion, SilhouetteError, extract_features
 
 __all__ = [
@@ -59,6 +59,8 @@ __all__ = [
     "mean_overhang",
     "tip_axis_scores",
     "cell_likelihood",
+    "capsule_overhang",
+    "palm_overhang",
     "area_rate",
     "posterior",
     "finger_log_prior",
@@ -285,6 +287,104 @@ def _pull_back(
     direction = (tip - ref) / max(float(np.linalg.norm(tip - ref)), 1e-9)
     new_tip = tip - radius * direction
     return new_tip, np.vstack([new_tip, axis[far]])
+
+
+def capsule_overhang(
+    start: NDArray[np.float64],
+    end: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    silhouette: NDArray[np.bool_],
+    near: NDArray[np.bool_],
+    c_scale: float,
+    along: int = 16,
+    across: int = 7,
+) -> NDArray[np.float64]:
+    """Mean overhang length (eq. 2.5) of chains of 2-D capsules, without a raster.
+
+    ``start``, ``end`` (G, S, 2) segment ends (u, v), ``radius`` (S,) px. Each capsule is
+    covered by an ``along x across`` lattice of sample points, each standing for its share
+    of the capsule's area (points that fall in the previous capsule of the chain are
+    dropped, so joints are not counted twice); the overhang area is the area of the points
+    outside ``silhouette``, the contact length the area of those on ``near`` (the one
+    pixel wide band outside the silhouette that touches it) divided by one pixel — the
+    sums eq. 2.5 needs, as :func:`mean_overhang` counts them on a pixel grid.
+    """
+    g, n_seg = start.shape[:2]
+    d = end - start
+    length = np.linalg.norm(d, axis=-1)  # (G, S)
+    unit = d / np.maximum(length, 1e-9)[..., None]
+    normal = np.stack([-unit[..., 1], unit[..., 0]], axis=-1)
+    r = np.asarray(radius, float)[None, :]
+    ext = length + 2 * r
+    sa = (np.arange(along) + 0.5) / along  # (A,)
+    sw = ((np.arange(across) + 0.5) / across) * 2 - 1  # (W,)
+    pos = -r[..., None] + ext[..., None] * sa  # (G, S, A) along the axis from start
+    off = r[..., None] * sw  # (1, S, W)
+    pts = (
+        start[:, :, None, None]
+        + unit[:, :, None, None] * pos[..., None, None]
+        + normal[:, :, None, None] * off[:, :, None, :, None]
+    )  # (G, S, A, W, 2)
+    weight = (ext / along)[..., None, None] * (2 * r / across)[..., None, None]
+    # inside this capsule's stadium
+    t = np.clip(pos, 0.0, length[..., None])
+    axial = pos - t  # distance beyond the segment's ends along the axis
+    inside = axial[..., None] ** 2 + off[:, :, None, :] ** 2 <= (r**2)[..., None, None]
+    # not inside the previous capsule of the chain
+    if n_seg > 1:
+        prev_a, prev_b = start[:, :-1], end[:, :-1]
+        q = pts[:, 1:]
+        ab = prev_b - prev_a
+        len2 = np.maximum((ab**2).sum(-1), 1e-12)[:, :, None, None]
+        rel = q - prev_a[:, :, None, None]
+        tt = np.clip((rel * ab[:, :, None, None]).sum(-1) / len2, 0.0, 1.0)
+        e = rel - tt[..., None] * ab[:, :, None, None]
+        dup = (e**2).sum(-1) <= (r[:, :-1] ** 2)[..., None, None]
+        inside[:, 1:] &= ~dup
+    h, w = silhouette.shape
+    col = np.rint(pts[..., 0]).astype(int)
+    row = np.rint(pts[..., 1]).astype(int)
+    inimg = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    colc, rowc = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
+    out = inside & ~(silhouette[rowc, colc] & inimg)
+    touch = inside & near[rowc, colc] & inimg
+    wts = np.broadcast_to(weight, inside.shape)
+    area = (wts * out).sum(axis=(1, 2, 3))
+    contact = (wts * touch).sum(axis=(1, 2, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.where(area > 0, area / (c_scale * contact), 0.0)
+    return np.where((area > 0) & (contact == 0), np.inf, x)
+
+
+def palm_overhang(
+    shape: HandShape, poses: NDArray[np.float64], mask: NDArray[np.bool_], step: float
+) -> NDArray[np.float64]:
+    """Mean overhang length ``x_p`` (eq. 2.5) of the palm plates of candidates (N, 25).
+
+    The same numbers as :func:`mean_overhang` on :func:`~artipose.render.render_masks`
+    (palm only) at spacing ``step``, but the plate's half-planes are tested only at the
+    grid points outside the silhouette, the only ones that can overhang.
+    """
+    win = batch_window(shape, poses, step=step)
+    sil = sample_mask(mask, win)
+    near = ndimage.binary_dilation(sil) & ~sil
+    rows, cols = np.nonzero(~sil)
+    u, v = win.points()
+    pu, pv = u[cols].astype(np.float32), v[rows].astype(np.float32)
+    is_near = near[rows, cols]
+    normals, offsets = palm_halfplanes(shape, poses)
+    normals = normals.astype(np.float32)
+    tol = np.float32(1e-9 * shape.palm_length)
+    inside = np.ones((len(poses), len(pu)), bool)
+    for m in range(normals.shape[1]):
+        inside &= normals[:, m, 0, None] * pu[None] + normals[:, m, 1, None] * pv[None] <= (
+            offsets[:, m, None] + tol
+        ).astype(np.float32)
+    area = inside.sum(axis=1) * step * step
+    contact = (inside & is_near[None]).sum(axis=1) * step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.where(area > 0, area / (shape.palm_length * contact), 0.0)
+    return np.where((area > 0) & (contact == 0), np.inf, x)
 
 
 def cell_likelihood(
@@ -845,7 +945,6 @@ class RoughTracker:
     def _search_once(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
         cfg, shape = self.config, self.shape
         assert shape is not None and self._sigma is not None
-        c = shape.palm_length
         preds = self._predictions()
         sig = self._sigma.copy()
         if restart:
@@ -899,10 +998,7 @@ class RoughTracker:
             ok = self._reach(batch, feats)
             xp = np.full(len(batch), np.inf)
             if ok.any():
-                win = batch_window(shape, batch[ok], step=cfg.palm_step_px)
-                model = render_masks(shape, batch[ok], win, fingers=np.zeros(5, bool))
-                sil = sample_mask(mask, win)
-                xp[ok] = mean_overhang(model, sil, c, cfg.palm_step_px)
+                xp[ok] = palm_overhang(shape, batch[ok], mask, cfg.palm_step_px)
                 count += int(ok.sum())
             lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
             for i in np.flatnonzero(xp <= cfg.max_xp):
@@ -1172,23 +1268,24 @@ class RoughTracker:
         return best, info
 
     def _score_hidden(self, f, pts3, mask):
-        """Log likelihoods (G,) and overhang (G,) of featureless finger candidates."""
+        """Log likelihoods (G,) and overhang ``x_o`` (G,) of featureless finger candidates:
+        the mean overhang length (eq. 2.5) of the finger's three capsules, measured by
+        :func:`capsule_overhang` on the full-resolution silhouette."""
         cfg, shape = self.config, self.shape
-        step = cfg.finger_step_px
-        flat = pts3[..., :2].reshape(-1, 2)
-        pad = float(shape.radii[f].max()) + 2.0
-        lo = np.floor((flat.min(axis=0) - pad) / step) * step
-        hi = np.ceil((flat.max(axis=0) + pad) / step) * step
-        n = ((hi - lo) / step).astype(int) + 1
-        win = Window(float(lo[0]), float(lo[1]), int(n[0]), int(n[1]), step)
-        u, v = win.points()
-        d2, _ = _capsule_distance2(u, v, pts3[:, :3], pts3[:, 1:])
-        model = (d2 <= (shape.radii[f] ** 2)[None, :, None, None]).any(axis=1)
-        sil = sample_mask(mask, win)
-        xo = mean_overhang(model, sil, shape.palm_length, step)
+        near = self._near(mask)
+        xo = capsule_overhang(
+            pts3[:, :3, :2], pts3[:, 1:, :2], shape.radii[f], mask, near, shape.palm_length
+        )
         stars = np.linspace(0.0, cfg.area_step / 2, 5)
         ll = cell_likelihood(np.where(np.isfinite(xo), xo, 1e3), stars, cfg.sigma_xo)
         return np.where(xo <= cfg.max_xo, ll, -np.inf), xo
+
+    def _near(self, mask):
+        """Pixels outside the silhouette that touch it (4-neighbours), cached per frame."""
+        if getattr(self, "_near_for", None) is not mask:
+            self._near_for = mask
+            self._near_map = ndimage.binary_dilation(mask) & ~mask
+        return self._near_map
 
     def _hands(self, palms, gen, preds, steps_by_pred, feats: Features, mask):
         """Finger candidates for every palm at once, the assignment of sec. 2.6.2 with its
