@@ -102,6 +102,7 @@ class TrackConfig:
     min_step: float = 0.03
     min_palm_step: float = 0.05
     translation_step: float = 0.05  # C
+    translation_steps: int = 1  # the wrist is searched +-this many steps around its anchor
     # scores: sigma_n of eq. 2.8 and the acceptance thresholds of sec. 2.6
     sigma_xp: float = 0.02
     max_xp: float = 0.16
@@ -114,9 +115,12 @@ class TrackConfig:
     max_outside: float = 0.25  # fraction of a hidden distal part allowed outside
     # search control (sec. 2.5.3): stop after enough good palms or when the prior is low
     good_palms: int = 6
-    chunk: int = 96
-    max_palms: int = 768
+    chunk: int = 128
+    max_palms: int = 256
     palm_rerank: int = 32
+    sigma_arm: float = 0.0  # rad: palm axis vs arm direction (0: not used, see docs)
+    refine_top: int = 0  # kept hypotheses whose palm is refined between the grid values
+    refine_iterations: int = 3
     expand: float = 2.0  # widen the palm's neighbourhood this much when the prediction failed
     expand_xh: float = 0.08  # ... i.e. when the best hand's whole-hand overhang exceeds this
     palm_margin: float = 1.0
@@ -965,7 +969,7 @@ class RoughTracker:
             for k in range(5):
                 half = cfg.neighbourhood * self._sigma[k]
                 if k < 2:
-                    half = min(half, steps[k])  # +-1 step around the observed wrist
+                    half = min(half, cfg.translation_steps * steps[k])  # around the anchor
                 axes.append(_grid(centre[k], steps[k], half, *self._limits[k]))
             mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 5)
             block = np.tile(p.pose, (len(mesh), 1))
@@ -1001,6 +1005,7 @@ class RoughTracker:
                 xp[ok] = palm_overhang(shape, batch[ok], mask, cfg.palm_step_px)
                 count += int(ok.sum())
             lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
+            lik = lik + self._arm_likelihood(batch, feats)
             for i in np.flatnonzero(xp <= cfg.max_xp):
                 lp_i = float(lp_palm[start + i])
                 good.append((batch[i], lp_i, float(xp[i]), int(gen[start + i]), lp_i + lik[i]))
@@ -1040,6 +1045,7 @@ class RoughTracker:
         for p_i, pose, lik, scores, assign in found:
             xp = ranked[p_i][2]
             lik += float(cell_likelihood(np.array(xp), stars, cfg.sigma_xp))
+            lik += float(self._arm_likelihood(pose[None], feats)[0])
             hands.append((pose, lik, {"x_p": xp, **scores}, assign, preds[palm_gen[p_i]].parent))
         if not hands:
             self._sigma = sig
@@ -1075,8 +1081,68 @@ class RoughTracker:
                 break
         total = sum(h.posterior for h in kept)
         kept = [replace(h, posterior=h.posterior / total) for h in kept]
+        if cfg.whole_hand and cfg.refine_top > 0:
+            refined, n = self._refine_palms(kept[: cfg.refine_top], mask, steps_by_pred[0])
+            kept = refined + kept[cfg.refine_top :]
+            count += n
         self._sigma = sig
         return tuple(kept), count, ""
+
+    def _refine_palms(self, hyps, mask, steps):
+        """Beyond the thesis: a short coordinate search on the palm (wrist, phi, psi, chi)
+        of the best kept hypotheses, on the whole-hand agreement, between the grid values.
+        It keeps a palm whose quantised search drifted (a wrong wrist compensated by a
+        wrong rotation) from staying there."""
+        cfg = self.config
+        zero = np.zeros((1,))
+        count = 0
+
+        def score(poses):
+            xh, xu = self._whole_hand(poses, mask)
+            ll = cell_likelihood(xh, zero, cfg.sigma_xh) + cell_likelihood(xu, zero, cfg.sigma_xu)
+            return ll, xh, xu
+
+        out = []
+        delta = steps[:5] * np.array([1.0, 1.0, 0.5, 0.5, 0.5])
+        for h in hyps:
+            pose = h.pose.copy()
+            best, bxh, bxu = score(pose[None])
+            best, bxh, bxu = float(best[0]), float(bxh[0]), float(bxu[0])
+            d = delta.copy()
+            for _ in range(cfg.refine_iterations):
+                cand = np.repeat(pose[None], 10, axis=0)
+                for k in range(5):
+                    cand[2 * k, k] += d[k]
+                    cand[2 * k + 1, k] -= d[k]
+                cand[:, :5] = np.clip(cand[:, :5], self._limits[:5, 0], self._limits[:5, 1])
+                ll, xh, xu = score(cand)
+                count += len(cand)
+                i = int(np.argmax(ll))
+                if ll[i] > best:
+                    best, bxh, bxu = float(ll[i]), float(xh[i]), float(xu[i])
+                    pose = cand[i]
+                else:
+                    d = d / 2
+            out.append(replace(h, pose=pose, scores={**h.scores, "x_h": bxh, "x_u": bxu}))
+        return out, count
+
+    def _arm_likelihood(self, poses, feats: Features) -> NDArray[np.float64]:
+        """Log likelihood of the palm's in-plane rotation given the arm's direction in the
+        image (the arm feature of sec. 2.3): ``N(phi; phi_arm, sigma_arm^2)``. The forearm
+        continues the palm's axis up to the wrist's radial/ulnar deviation, which
+        ``sigma_arm`` allows for. Zero when no arm was found or the wrist came from the
+        fallback of fig. 2.9."""
+        cfg = self.config
+        arm = feats.arm_direction
+        if arm is None or feats.wrist_from_fallback or cfg.sigma_arm <= 0:
+            return np.zeros(len(poses))
+        up = -np.asarray(arm, float)
+        phi_arm = np.arctan2(up[0], -up[1])
+        rot = palm_rotation(poses[:, 2:5])
+        axis = rot[:, :2, 1]  # the palm's projected distal axis
+        phi = np.arctan2(axis[:, 0], -axis[:, 1])
+        d = np.angle(np.exp(1j * (phi - phi_arm)))
+        return -0.5 * (d / cfg.sigma_arm) ** 2
 
     def _same(self, ka, kb, pa, pb) -> bool:
         """Two candidates are one hypothesis when their image keypoints agree and their

@@ -1,0 +1,806 @@
+"""Stage 1's part scores and bookkeeping (rough.py) against independent ground truth.
+
+Every expected value here is computed in the test from the definition in the thesis
+(SPEC sec. 2: eq. 2.3, 2.5-2.13), never copied from the code under test: pixel counts by
+array shifts, likelihoods with scipy / mpmath, area rates by exact polygon clipping,
+ancestry by construction.
+"""
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from scipy import stats
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+from skimage import draw
+
+from artipose.hand import default_hand, finger_chain, open_pose, palm_plate, palm_rotation
+from artipose.render import Window
+from artipose.rough import (
+    _palm_contour,
+    area_rate,
+    backtrack,
+    cell_likelihood,
+    finger_log_prior,
+    mean_overhang,
+    posterior,
+    sample_mask,
+    tip_axis_scores,
+)
+from artipose.silhouette import Protrusion
+
+# ---------------------------------------------------------------------------------------
+# mean_overhang (eq. 2.5)
+# ---------------------------------------------------------------------------------------
+
+
+def touches_4(region, other):
+    """Pixels of ``region`` with a 4-neighbour in ``other`` (nothing beyond the border)."""
+    p = np.pad(other, 1)
+    nb = p[:-2, 1:-1] | p[2:, 1:-1] | p[1:-1, :-2] | p[1:-1, 2:]
+    return region & nb
+
+
+def overhang_reference(model, sil, c_scale, step=1.0):
+    over = model & ~sil
+    area = over.sum() * step * step
+    contact = touches_4(over, sil).sum() * step
+    if area == 0:
+        return 0.0
+    if contact == 0:
+        return math.inf
+    return area / (c_scale * contact)
+
+
+def rect(shape, r0, r1, c0, c1):
+    m = np.zeros(shape, bool)
+    m[r0:r1, c0:c1] = True
+    return m
+
+
+def test_overhang_separates_strip_from_blob():
+    """Fig. 2.17-2.18: same overhang area, same area ratio, but a thin strip along a long
+    edge (small misalignment) has a much smaller mean overhang length than a compact blob
+    sticking out (a wrong pose)."""
+    shape = (80, 140)
+    c = 50.0
+    sil = rect(shape, 20, 60, 20, 120)  # 40 x 100
+    strip = rect(shape, 18, 58, 20, 120)  # shifted up 2 rows: 2 x 100 overhang
+    blob = rect(shape, 20, 58, 20, 120) | rect(shape, 10, 20, 60, 80)  # 10 x 20 sticking out
+    over_a, over_b = strip & ~sil, blob & ~sil
+    assert over_a.sum() == over_b.sum() == 200
+    assert strip.sum() == blob.sum()  # equal model area, so equal overhang / model ratio
+    x = mean_overhang(np.stack([strip, blob]), sil, c)
+    # the strip is 2 px thick along 100 px of contact, the blob 10 px thick along 20
+    np.testing.assert_allclose(x, [200 / (c * 100), 200 / (c * 20)], rtol=1e-12)
+    assert x[1] > 4 * x[0]
+
+
+def test_overhang_strip_vs_blob_drawn_with_skimage():
+    """The same point with a rotated ellipse and a disc blob (no axis-aligned edges)."""
+    shape = (160, 200)
+    c = 60.0
+    sil = np.zeros(shape, bool)
+    sil[draw.ellipse(80, 100, 40, 80, shape=shape, rotation=0.3)] = True
+    strip = np.zeros(shape, bool)
+    strip[draw.ellipse(78, 101, 40, 80, shape=shape, rotation=0.3)] = True
+    # a disc placed on the boundary; its area outside is made equal to the strip's
+    area_a = (strip & ~sil).sum()
+    best = None
+    for r in np.arange(4.0, 20.0, 0.25):
+        d = np.zeros(shape, bool)
+        d[draw.disk((38, 100), r, shape=shape)] = True
+        if best is None or abs((d & ~sil).sum() - area_a) < abs((best & ~sil).sum() - area_a):
+            best = d
+    blob = sil | best
+    area_b = (blob & ~sil).sum()
+    assert abs(area_b - area_a) <= 0.05 * area_a
+    x = mean_overhang(np.stack([strip, blob]), sil, c)
+    assert x[1] > 2.5 * x[0]
+    np.testing.assert_allclose(
+        x, [overhang_reference(strip, sil, c), overhang_reference(blob, sil, c)], rtol=1e-12
+    )
+
+
+def test_overhang_zero_inside_and_inf_when_apart():
+    shape = (60, 60)
+    sil = np.zeros(shape, bool)
+    sil[draw.disk((30, 30), 20, shape=shape)] = True
+    inside = np.zeros(shape, bool)
+    inside[draw.disk((28, 31), 10, shape=shape)] = True
+    apart = rect(shape, 0, 5, 0, 5)  # corner: not touching the disc
+    top = int(np.flatnonzero(sil.any(axis=1))[0])
+    touching = rect(shape, top - 5, top, 28, 33)  # just above the disc, sharing an edge
+    assert not (apart & sil).any() and not touches_4(apart, sil).any()
+    assert not (touching & sil).any() and touches_4(touching, sil).any()
+    empty = np.zeros(shape, bool)
+    x = mean_overhang(np.stack([inside, apart, empty, sil, touching]), sil, 20.0)
+    assert x[0] == 0.0 and x[2] == 0.0 and x[3] == 0.0
+    assert x[1] == math.inf
+    assert np.isfinite(x[4]) and x[4] > 0
+
+
+def random_scene(rng, shape=(64, 64)):
+    sil = np.zeros(shape, bool)
+    model = np.zeros(shape, bool)
+    for _ in range(rng.integers(1, 4)):
+        r, c = rng.uniform(10, 54, 2)
+        sil[draw.ellipse(r, c, *rng.uniform(4, 18, 2), shape=shape, rotation=rng.uniform(0, 3))] = 1
+    for _ in range(rng.integers(1, 4)):
+        r, c = rng.uniform(5, 59, 2)
+        model[
+            draw.ellipse(r, c, *rng.uniform(3, 15, 2), shape=shape, rotation=rng.uniform(0, 3))
+        ] = 1
+    return model, sil
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_overhang_formula_and_batch(seed):
+    """x_p = overhang area / (C * contact), with the contact counted here as overhang
+    pixels 4-adjacent to the silhouette; a batch gives the numbers of one-by-one calls."""
+    rng = np.random.default_rng(seed)
+    sil = random_scene(rng)[1]
+    models = np.stack([random_scene(rng)[0] for _ in range(7)])
+    c = rng.uniform(10, 80)
+    step = float(rng.choice([1.0, 2.0, 3.0]))
+    batch = mean_overhang(models, sil, c, step)
+    assert batch.shape == (7,)
+    for m, xb in zip(models, batch, strict=True):
+        single = mean_overhang(m[None], sil, c, step)
+        assert single.shape == (1,)
+        assert single[0] == xb
+        ref = overhang_reference(m, sil, c, step)
+        if math.isinf(ref):
+            assert xb == math.inf
+        else:
+            assert xb == pytest.approx(ref, rel=1e-12, abs=0.0)
+
+
+def polygon_mask(shape, pts, scale):
+    m = np.zeros(shape, bool)
+    p = np.asarray(pts, float) * scale
+    m[draw.polygon(p[:, 0], p[:, 1], shape=shape)] = True
+    return m
+
+
+@pytest.mark.parametrize(
+    "model_pts",
+    [
+        # a palm-like quadrilateral turned a little against the silhouette: thin wedges
+        [(22, 21), (22, 81), (61, 84), (63, 19)],
+        # a bar sticking far out of the silhouette: a compact overhang
+        [(30, 60), (30, 110), (45, 110), (45, 60)],
+        # shifted down and right by a few pixels
+        [(27, 26), (27, 86), (66, 86), (66, 26)],
+    ],
+)
+def test_overhang_scale_invariant(model_pts):
+    """Drawing the whole scene twice as large (and doubling C) keeps x_p: area grows with
+    the square, contact length and C each linearly."""
+    # drawn at 2x the listed coordinates: at 1x the wedges' thin ends are under a pixel
+    sil_pts = np.array([(20, 20), (20, 80), (60, 80), (60, 20)]) * 2
+    model_pts = np.array(model_pts) * 2
+    xs = []
+    for scale in (1, 2):
+        shape = (260 * scale, 260 * scale)
+        sil = polygon_mask(shape, sil_pts, scale)
+        model = polygon_mask(shape, model_pts, scale)
+        xs.append(mean_overhang(model[None], sil, 80.0 * scale)[0])
+    assert 0 < xs[0] < math.inf
+    assert xs[1] == pytest.approx(xs[0], rel=0.05)
+    # the 2x scene sampled every other pixel on a grid of spacing 2 is the 1x scene again
+    shape = (520, 520)
+    sil2 = polygon_mask(shape, sil_pts, 2)[::2, ::2]
+    model2 = polygon_mask(shape, model_pts, 2)[::2, ::2]
+    x_sub = mean_overhang(model2[None], sil2, 160.0, step=2.0)[0]
+    assert x_sub == pytest.approx(xs[0], rel=0.05)
+
+
+# ---------------------------------------------------------------------------------------
+# posterior (eq. 2.11)
+# ---------------------------------------------------------------------------------------
+
+finite = st.floats(-700, 700, allow_nan=False)
+with_inf = st.one_of(finite, finite, finite, st.just(-np.inf))
+
+
+def exact_posterior(a):
+    with mpmath.workdps(50):
+        w = [mpmath.mpf(0) if math.isinf(v) else mpmath.exp(mpmath.mpf(v)) for v in a]
+        s = sum(w)
+        return np.array([float(x / s) for x in w])
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.integers(1, 12).flatmap(
+        lambda n: st.tuples(
+            hnp.arrays(float, n, elements=with_inf), hnp.arrays(float, n, elements=with_inf)
+        )
+    ),
+    st.floats(-300, 300),
+    st.floats(-300, 300),
+)
+def test_posterior(pair, c1, c2):
+    lp, ll = pair
+    p = posterior(lp, ll)
+    assert p.shape == lp.shape
+    assert np.all(np.isfinite(p)) and np.all(p >= 0)
+    assert p.sum() == pytest.approx(1.0, abs=1e-12)
+    a = lp + ll
+    if np.all(np.isneginf(a)):
+        np.testing.assert_allclose(p, 1.0 / len(a), rtol=1e-15)
+        return
+    # -inf candidates get nothing; the rest is exp(a) normalised (computed in 50 digits)
+    assert np.all(p[np.isneginf(a)] == 0)
+    np.testing.assert_allclose(p, exact_posterior(a), rtol=1e-9, atol=1e-300)
+    # the order of the posterior is the order of prior * likelihood
+    for i in range(len(a)):
+        for j in range(len(a)):
+            if p[i] > p[j]:
+                assert a[i] > a[j]
+            if a[i] > a[j] + 1e-9:
+                assert p[i] >= p[j]
+    # a constant factor on the prior or on the likelihood cancels in the normalisation
+    np.testing.assert_allclose(posterior(lp + c1, ll), p, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(posterior(lp, ll + c2), p, rtol=1e-9, atol=1e-12)
+
+
+def test_posterior_small_cases():
+    np.testing.assert_allclose(posterior([0.0, -np.inf], [0.0, 0.0]), [1.0, 0.0])
+    np.testing.assert_allclose(posterior([-np.inf] * 4, [0.0, 1.0, 2.0, 3.0]), [0.25] * 4)
+    np.testing.assert_allclose(posterior(np.log([1, 3]), np.log([2, 2])), [0.25, 0.75])
+    # very negative logs that would underflow exp() directly still give a distribution
+    np.testing.assert_allclose(posterior([-5000.0, -5000.0 + np.log(3)], [0, 0]), [0.25, 0.75])
+    assert posterior(np.zeros(0), np.zeros(0)).shape == (0,)
+
+
+# ---------------------------------------------------------------------------------------
+# cell_likelihood (eq. 2.8-2.9)
+# ---------------------------------------------------------------------------------------
+
+
+def test_cell_likelihood_is_log_mean_normal_pdf():
+    rng = np.random.default_rng(3)
+    sigma = 0.07
+    x = rng.uniform(0, 0.4, 6)
+    x_star = rng.uniform(0, 0.3, (6, 9))
+    got = cell_likelihood(x, x_star, sigma)
+    assert got.shape == (6,)
+    ref = np.log(stats.norm.pdf(x[:, None], loc=x_star, scale=sigma).mean(axis=1))
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    # a scalar score against one cell
+    got0 = cell_likelihood(0.1, np.array([0.0, 0.05, 0.1]), 0.04)
+    ref0 = np.log(stats.norm.pdf(0.1, [0.0, 0.05, 0.1], 0.04).mean())
+    assert np.shape(got0) == () and float(got0) == pytest.approx(ref0, rel=1e-12)
+    # a single sample is the plain log density of eq. 2.8
+    assert float(cell_likelihood(0.3, np.array([0.1]), 0.2)) == pytest.approx(
+        stats.norm.logpdf(0.3, 0.1, 0.2), rel=1e-12
+    )
+
+
+@pytest.mark.parametrize("x", [-0.1, 0.0, 0.03, 0.08, 0.2, 0.5])
+def test_cell_likelihood_averages_over_a_linear_cell(x):
+    """Eq. 2.9 with x*(theta) linear over the cell: (1/|cell|) int N(x; x*(theta), s^2)
+    dtheta = (Phi((x - x*_lo)/s) - Phi((x - x*_hi)/s)) / (x*_hi - x*_lo); dense midpoint
+    samples of the cell must reproduce it."""
+    sigma = 0.05
+    theta0, half, a, b = 0.4, 0.1, 0.02, 0.6  # x*(theta) = a + b (theta - theta0 + half)
+    n = 4000
+    theta = theta0 - half + 2 * half * (np.arange(n) + 0.5) / n
+    x_star = a + b * (theta - theta0 + half)
+    lo, hi = a, a + b * 2 * half
+    # Phi(a) - Phi(b) = sf(b) - sf(a): the survival function keeps the far tail accurate
+    a_, b_ = (x - lo) / sigma, (x - hi) / sigma
+    if b_ > 0:
+        mass = stats.norm.sf(b_) - stats.norm.sf(a_)
+    else:
+        mass = stats.norm.cdf(a_) - stats.norm.cdf(b_)
+    exact = mass / (hi - lo)
+    got = cell_likelihood(np.array([x]), x_star[None], sigma)[0]
+    assert got == pytest.approx(np.log(exact), abs=1e-5)
+    # and a Monte-Carlo draw of the cell agrees to its own accuracy
+    rng = np.random.default_rng(0)
+    mc = a + b * rng.uniform(0, 2 * half, 20000)
+    got_mc = cell_likelihood(np.array([x]), mc[None], sigma)[0]
+    assert got_mc == pytest.approx(np.log(exact), abs=0.05)
+
+
+@pytest.mark.parametrize("far", [50.0, 200.0, 3000.0])
+def test_cell_likelihood_far_out_is_finite_and_exact(far):
+    """50+ sigma away every pdf underflows to 0; the log must still be right."""
+    sigma = 0.04
+    x_star = np.array([0.0, 0.01, 0.02, 0.035])
+    x = x_star[-1] + far * sigma
+    got = float(cell_likelihood(np.array([x]), x_star[None], sigma)[0])
+    assert np.isfinite(got)
+    with mpmath.workdps(60):
+        s = mpmath.mpf(sigma)
+        dens = [
+            mpmath.exp(-((mpmath.mpf(x) - mpmath.mpf(v)) ** 2) / (2 * s * s))
+            / (s * mpmath.sqrt(2 * mpmath.pi))
+            for v in x_star
+        ]
+        ref = float(mpmath.log(sum(dens) / len(dens)))
+    assert got == pytest.approx(ref, rel=1e-10)
+
+
+# ---------------------------------------------------------------------------------------
+# area_rate (eq. 2.3)
+# ---------------------------------------------------------------------------------------
+
+
+def shoelace(p):
+    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+
+
+def ccw(p):
+    return p if shoelace(p) > 0 else p[::-1]
+
+
+def clip_convex(subject, clip):
+    """Sutherland-Hodgman: ``subject`` polygon clipped by the convex CCW polygon ``clip``."""
+    out = list(map(np.asarray, subject))
+    for a, b in zip(clip, np.roll(clip, -1, axis=0), strict=True):
+        if not out:
+            break
+        e = b - a
+
+        def side(p, a=a, e=e):
+            return e[0] * (p[1] - a[1]) - e[1] * (p[0] - a[0])  # > 0: left of a->b (inside)
+
+        inp, out = out, []
+        for i, cur in enumerate(inp):
+            prev = inp[i - 1]
+            sc, sp = side(cur), side(prev)
+            if sc >= 0:
+                if sp < 0:
+                    out.append(prev + (cur - prev) * (sp / (sp - sc)))
+                out.append(cur)
+            elif sp >= 0:
+                out.append(prev + (cur - prev) * (sp / (sp - sc)))
+    return np.array(out) if len(out) >= 3 else np.zeros((0, 2))
+
+
+def xor_area(p, q):
+    """Area of the symmetric difference of two convex polygons."""
+    p, q = ccw(p), ccw(q)
+    inter = clip_convex(p, q)
+    ai = shoelace(inter) if len(inter) else 0.0
+    return shoelace(p) + shoelace(q) - 2 * ai
+
+
+def contour_samples(verts3, n=400):
+    """Points, outward 2-D normals and arc elements along the projected convex polygon."""
+    order = ConvexHull(verts3[:, :2]).vertices  # CCW in (x, y)
+    ring = verts3[order]
+    a, b = ring, np.roll(ring, -1, axis=0)
+    t = (np.arange(n) + 0.5) / n
+    pts = (a[:, None] + t[None, :, None] * (b - a)[:, None]).reshape(-1, 3)
+    e = (b - a)[:, :2]
+    length = np.linalg.norm(e, axis=1)
+    normal = np.stack([e[:, 1], -e[:, 0]], axis=1) / length[:, None]  # outward for CCW
+    return pts, np.repeat(normal, n, axis=0), np.repeat(length / n, n)
+
+
+def fd_area_rate(verts3, axis, centre, h=1e-4):
+    """Rate of the symmetric difference of the projections at -h and +h, per radian."""
+
+    def proj(angle):
+        r = Rotation.from_rotvec(axis * angle).as_matrix()
+        v = centre + (verts3 - centre) @ r.T
+        return v[ConvexHull(v[:, :2]).vertices, :2]
+
+    return xor_area(proj(-h), proj(h)) / (2 * h)
+
+
+def planar_polygon(kind, tilt):
+    if kind == "rectangle":
+        local = np.array([[0, 0, 0], [60, 0, 0], [60, 30, 0], [0, 30, 0]], float)
+    else:
+        local = np.array([[0, 0, 0], [50, 5, 0], [15, 40, 0]], float)
+    return local @ Rotation.from_rotvec(tilt).as_matrix().T + np.array([100.0, 80.0, 12.0])
+
+
+AXES = {
+    "z": np.array([0.0, 0.0, 1.0]),
+    "x": np.array([1.0, 0.0, 0.0]),
+    "y": np.array([0.0, 1.0, 0.0]),
+    "oblique": np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]),
+}
+
+
+@pytest.mark.parametrize("kind", ["rectangle", "triangle"])
+@pytest.mark.parametrize("axis_name", list(AXES))
+@pytest.mark.parametrize("tilt", [(0.0, 0.0, 0.0), (0.7, 0.2, 0.1), (-0.3, 0.9, 0.4)])
+def test_area_rate_is_symmetric_difference_rate(kind, axis_name, tilt):
+    """D (eq. 2.3) integrates |v . n|: the area gained plus the area lost per radian."""
+    verts = planar_polygon(kind, np.array(tilt))
+    axis = AXES[axis_name]
+    centre = np.array([90.0, 95.0, -20.0])
+    pts, nrm, ds = contour_samples(verts)
+    d = area_rate(pts, nrm, ds, axis, centre)
+    ref = fd_area_rate(verts, axis, centre)
+    assert ref > 100.0
+    assert d == pytest.approx(ref, rel=2e-3)
+
+
+@pytest.mark.parametrize("axis_name", ["x", "y"])
+def test_area_rate_flat_polygon_about_its_own_plane(axis_name):
+    """A polygon parallel to the image turning about an in-plane axis in its own plane
+    only shrinks to second order (cos): no first-order area change."""
+    verts = planar_polygon("triangle", np.zeros(3))
+    centre = np.array([110.0, 90.0, verts[0, 2]])
+    pts, nrm, ds = contour_samples(verts)
+    assert area_rate(pts, nrm, ds, AXES[axis_name], centre) == pytest.approx(0.0, abs=1e-9)
+    assert fd_area_rate(verts, AXES[axis_name], centre) < 1e-2
+
+
+def test_area_rate_in_plane_rotation_about_centroid():
+    """Turning in the image plane about its centre, a rectangle a x b gains and loses
+    4 triangles per radian: D = (a^2 + b^2) / 2 (sum over edges of int |t| dt)."""
+    a, b = 60.0, 30.0
+    verts = np.array([[0, 0, 0], [a, 0, 0], [a, b, 0], [0, b, 0]], float)
+    pts, nrm, ds = contour_samples(verts)
+    d = area_rate(pts, nrm, ds, AXES["z"], np.array([a / 2, b / 2, 0.0]))
+    # edge of length L at distance w from the centre: int_{-L/2}^{L/2} |t| dt = L^2 / 4
+    assert d == pytest.approx(2 * (a * a / 4) + 2 * (b * b / 4), rel=1e-4)
+    assert d == pytest.approx(fd_area_rate(verts, AXES["z"], np.array([a / 2, b / 2, 0])), 1e-3)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_area_rate_on_the_palm_plate(seed):
+    """The palm's contour samples used by the search give the rate of the plate's
+    projected hull (the exact projection of the convex prism)."""
+    rng = np.random.default_rng(seed)
+    shape = default_hand(80.0)
+    pose = open_pose((150.0, 160.0))
+    pose[2:5] = rng.uniform(-0.8, 0.8, 3)
+    verts = palm_plate(shape, pose[None])[0].reshape(-1, 3)
+    pts, nrm, ds = _palm_contour(shape, pose)
+    rot = palm_rotation(pose[2:5])
+    wrist = np.array([pose[0], pose[1], 0.0])
+    for axis in (AXES["z"], rot[:, 0], rot[:, 1]):
+        d = area_rate(pts, nrm, ds, axis, wrist)
+        ref = fd_area_rate(verts, axis, wrist)
+        # _palm_contour samples 4 points per edge: a coarse midpoint rule where |v . n|
+        # changes sign along an edge, hence the looser tolerance
+        assert d == pytest.approx(ref, rel=0.01)
+
+
+# ---------------------------------------------------------------------------------------
+# backtrack (fig. 2.30)
+# ---------------------------------------------------------------------------------------
+
+
+def test_backtrack_hand_built():
+    parents = [
+        [None, None],  # frame 0: a start
+        [1, 0, 0],  # frame 1
+        [2, 0],  # frame 2
+        [],  # frame 3: no hypothesis
+        [None, None, None],  # frame 4: restart
+        [2, 0],  # frame 5
+    ]
+    # 5:0 -> 4:2 (start) | 3 empty | 2:0 (best) -> 1:2 -> 0:0
+    assert backtrack(parents, 0) == [0, 2, 0, -1, 2, 0]
+    assert backtrack(parents, 1) == [0, 2, 0, -1, 0, 1]
+    # frame 2's best (0) came from frame 1's hypothesis 2, which came from frame 0's 0
+    assert backtrack(parents[:3], 0) == [0, 2, 0]
+    assert backtrack(parents[:3], 1) == [1, 0, 1]
+    # a parent points across frames without hypotheses to the last frame that has some
+    across = [[None, None, None], [], [], [2, 1], [1]]
+    assert backtrack(across, 0) == [1, -1, -1, 1, 0]
+    assert backtrack([[], []], 0) == [-1, -1]
+    assert backtrack([], 0) == []
+
+
+@st.composite
+def beam_trees(draw_):
+    """Random beam trees with a planted best path: returns parents and the path that
+    backtracking from ``last`` must give (known by construction, segment by segment).
+
+    A parent indexes the most recent earlier frame that has hypotheses (empty frames, no
+    hand or unreadable, are skipped); None starts a track, and the frame before a start
+    goes on from its best hypothesis (index 0)."""
+    n = draw_(st.integers(1, 14))
+    sizes = [draw_(st.integers(0, 5)) for _ in range(n)]
+    restart = [draw_(st.booleans()) for _ in range(n)]
+    path = [-1] * n
+    parents: list[list[int | None]] = [[] for _ in range(n)]
+    last = draw_(st.integers(0, max(sizes[-1] - 1, 0)))
+    nxt = last  # the planted index at the next non-empty frame going back
+    for k in range(n - 1, -1, -1):
+        if sizes[k] == 0:
+            continue
+        path[k] = nxt
+        earlier = [i for i in range(k) if sizes[i] > 0]
+        prev = sizes[earlier[-1]] if earlier else 0
+        for _ in range(sizes[k]):
+            fresh = prev == 0 or (restart[k] and draw_(st.booleans()))
+            parents[k].append(None if fresh else draw_(st.integers(0, prev - 1)))
+        nxt = 0 if parents[k][nxt] is None else parents[k][nxt]
+    return parents, last, path
+
+
+@settings(max_examples=200, deadline=None)
+@given(beam_trees())
+def test_backtrack_random_trees(tree):
+    parents, last, path = tree
+    assert backtrack(parents, last) == path
+
+
+# ---------------------------------------------------------------------------------------
+# tip_axis_scores (eq. 2.6-2.7)
+# ---------------------------------------------------------------------------------------
+
+SHAPE = default_hand(90.0)
+C = SHAPE.palm_length
+
+
+def finger_joints(finger, angles, orientation=(0.2, 0.0, 0.0), wrist=(200.0, 220.0)):
+    """(G, 4, 2) projected base, joints and tip of a real model finger."""
+    angles = np.atleast_2d(np.asarray(angles, float))
+    g = len(angles)
+    rot = np.repeat(palm_rotation(np.asarray(orientation))[None], g, 0)
+    wr = np.repeat(np.asarray(wrist, float)[None], g, 0)
+    return finger_chain(SHAPE, rot, wr, finger, angles)[..., :2]
+
+
+def protrusion(axis_tip_to_base):
+    axis = np.asarray(axis_tip_to_base, float)
+    seg = np.linalg.norm(np.diff(axis, axis=0), axis=1)
+    return Protrusion(
+        tip=axis[0].copy(),
+        base=axis[-1].copy(),
+        axis=axis,
+        width=np.full(len(axis), 10.0),
+        length=float(seg.sum()),
+    )
+
+
+def densify(poly, n=50):
+    """The polyline with ``n`` points per segment (a skeleton is many pixels, not joints)."""
+    out = [poly[0]]
+    for a, b in zip(poly[:-1], poly[1:], strict=True):
+        t = np.arange(1, n + 1)[:, None] / n
+        out.extend(a + t * (b - a))
+    return np.array(out)
+
+
+def at_arc(poly, s):
+    seg = np.diff(poly, axis=0)
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(seg, axis=1))]
+    return np.stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])], axis=-1)
+
+
+def mean_axis_distance(model, feature, n=20001):
+    """(1/L) int_0^L |model(s) - feature(s)| ds, L the shorter length (trapezoid rule)."""
+    lm = np.linalg.norm(np.diff(model, axis=0), axis=1).sum()
+    lf = np.linalg.norm(np.diff(feature, axis=0), axis=1).sum()
+    s = np.linspace(0, min(lm, lf), n)
+    d = np.linalg.norm(at_arc(model, s) - at_arc(feature, s), axis=1)
+    return float(np.trapezoid(d, s) / s[-1])
+
+
+def rotate_about(points, centre, angle):
+    c, s = np.cos(angle), np.sin(angle)
+    r = np.array([[c, -s], [s, c]])
+    return (points - centre) @ r.T + centre
+
+
+def axis_distance_samples(model, feature, samples):
+    """Mean distance at ``samples`` equal arc lengths over the shorter length (eq. 2.7)."""
+    lm = np.linalg.norm(np.diff(model, axis=0), axis=1).sum()
+    lf = np.linalg.norm(np.diff(feature, axis=0), axis=1).sum()
+    s = np.linspace(0, min(lm, lf), samples)
+    return float(np.linalg.norm(at_arc(model, s) - at_arc(feature, s), axis=1).mean())
+
+
+@pytest.mark.parametrize("finger", [0, 1, 3])
+@pytest.mark.parametrize("shift", [(0.0, 0.0), (7.0, -3.0), (-12.5, 4.0)])
+def test_tip_axis_exact_match(finger, shift):
+    angles = [0.3, 0.05, 0.4, 0.2]
+    # the palm turned away from the image plane, so that flexion bends the projected axis
+    joints = finger_joints(finger, angles, orientation=(0.2, 0.6, 0.5))
+    shift = np.array(shift)
+    feature = protrusion(densify(joints[0, ::-1] + shift))  # tip -> base, shifted
+    x_ft, x_fa, matches = tip_axis_scores(joints, feature, C)
+    assert x_ft.shape == x_fa.shape == (1, 3)
+    assert list(matches) == [3, 2, 1]
+    assert x_ft[0, 0] == pytest.approx(np.linalg.norm(shift) / C, rel=1e-9, abs=1e-12)
+    assert x_fa[0, 0] == pytest.approx(0.0, abs=1e-9)
+    # the other matches put the feature's tip on the DIP / PIP and compare from there
+    tip = feature.tip
+    for col, m in ((1, 2), (2, 1)):
+        offset = tip - joints[0, m]
+        assert x_ft[0, col] == pytest.approx(np.linalg.norm(offset) / C, rel=1e-9)
+        model = joints[0, m::-1] + offset
+        ref = axis_distance_samples(model, feature.axis, 12) / C
+        assert ref > 1e-3  # the axes really differ
+        assert x_fa[0, col] == pytest.approx(ref, rel=1e-6)
+        _, dense, _ = tip_axis_scores(joints, feature, C, samples=801)
+        assert dense[0, col] == pytest.approx(mean_axis_distance(model, feature.axis) / C, rel=2e-3)
+
+
+def test_tip_axis_radius_pull_back():
+    """The silhouette's tip lies one radius beyond the model's tip along the axis."""
+    joints = finger_joints(2, [0.0, 0.0, 0.0, 0.0])  # stretched: a straight axis
+    radius = 8.0
+    d = joints[0, 3] - joints[0, 2]
+    d /= np.linalg.norm(d)
+    shift = np.array([3.0, 4.0])
+    axis = np.vstack([joints[0, 3] + radius * d, joints[0, ::-1]]) + shift
+    feature = protrusion(densify(axis))
+    x_ft, x_fa, _ = tip_axis_scores(joints, feature, C, radius=radius)
+    assert x_ft[0, 0] == pytest.approx(5.0 / C, rel=1e-6)
+    assert x_fa[0, 0] == pytest.approx(0.0, abs=1e-6)
+    # without the pull back the tip is off by the radius
+    x_ft0, _, _ = tip_axis_scores(joints, feature, C)
+    assert x_ft0[0, 0] == pytest.approx(np.linalg.norm(shift + radius * d) / C, rel=1e-6)
+
+
+@pytest.mark.parametrize("angle", [0.02, 0.05, 0.1, -0.08])
+def test_tip_axis_rotated_feature(angle):
+    """Turning a straight feature about its tip by alpha: the axes are at 2 s sin(alpha/2)
+    at arc length s, so x_fa = sin(|alpha|/2) L / C (and ~ alpha L / 2C)."""
+    joints = finger_joints(3, [0.0, 0.0, 0.0, 0.0])
+    model_axis = joints[0, ::-1]
+    shift = np.array([-4.0, 6.0])
+    tip = model_axis[0] + shift
+    feat_axis = rotate_about(densify(model_axis + shift), tip, angle)
+    feature = protrusion(feat_axis)
+    x_ft, x_fa, _ = tip_axis_scores(joints, feature, C)
+    length = np.linalg.norm(np.diff(model_axis, axis=0), axis=1).sum()
+    expected = mean_axis_distance(model_axis + shift, feat_axis) / C
+    assert expected == pytest.approx(np.sin(abs(angle) / 2) * length / C, rel=1e-6)
+    assert x_ft[0, 0] == pytest.approx(np.linalg.norm(shift) / C, rel=1e-9)
+    assert x_fa[0, 0] == pytest.approx(expected, rel=1e-3)
+    assert x_fa[0, 0] == pytest.approx(abs(angle) * length / (2 * C), rel=0.01)
+
+
+@pytest.mark.parametrize("angle", [0.05, 0.15])
+def test_tip_axis_rotated_bent_finger(angle):
+    """A bent finger against its own axis turned about the tip: x_fa is the mean axis
+    distance over the common arc length (dense sampling; the default 12 samples are close)."""
+    joints = finger_joints(1, [0.4, 0.0, 0.7, 0.5], orientation=(0.1, 0.3, 0.2))
+    model_axis = joints[0, ::-1]
+    feat_axis = rotate_about(densify(model_axis), model_axis[0], angle)
+    # a feature shorter than the model (the palm end of the finger is not visible)
+    feat_axis = feat_axis[: int(0.8 * len(feat_axis))]
+    feature = protrusion(feat_axis)
+    expected = mean_axis_distance(model_axis, feat_axis) / C
+    _, x_fa, _ = tip_axis_scores(joints, feature, C, samples=801)
+    assert x_fa[0, 0] == pytest.approx(expected, rel=2e-3)
+    _, x_fa12, _ = tip_axis_scores(joints, feature, C)
+    assert x_fa12[0, 0] == pytest.approx(expected, rel=0.01)
+
+
+@pytest.mark.parametrize(("joint", "column"), [(2, 1), (1, 2)])
+def test_tip_axis_matches_a_joint(joint, column):
+    """A feature ending at the DIP (the distal phalanx hidden) matches the DIP: column 1
+    (match value 2); one ending at the PIP matches column 2 (match value 1)."""
+    joints = finger_joints(4, [0.5, -0.05, 0.6, 0.3])
+    shift = np.array([2.0, -1.5])
+    feature = protrusion(densify(joints[0, joint::-1] + shift))
+    x_ft, x_fa, matches = tip_axis_scores(joints, feature, C)
+    assert matches[column] == joint
+    assert x_ft[0, column] == pytest.approx(np.linalg.norm(shift) / C, rel=1e-9)
+    assert x_fa[0, column] == pytest.approx(0.0, abs=1e-9)
+    assert x_ft[0, column] < x_ft[0, 0]  # the tip is far from the feature's end
+
+
+def test_tip_axis_batch_equals_single():
+    rng = np.random.default_rng(5)
+    angles = np.column_stack(
+        [rng.uniform(0, 1.2, 9), rng.uniform(-0.2, 0.2, 9), rng.uniform(0, 1.2, (9, 2))]
+    )
+    joints = finger_joints(2, angles)
+    feature = protrusion(densify(finger_joints(2, [0.5, 0.0, 0.5, 0.5])[0, ::-1] + 3.0))
+    batch = tip_axis_scores(joints, feature, C, radius=4.0)
+    for g in range(len(joints)):
+        single = tip_axis_scores(joints[g : g + 1], feature, C, radius=4.0)
+        np.testing.assert_allclose(single[0][0], batch[0][g], rtol=1e-12)
+        np.testing.assert_allclose(single[1][0], batch[1][g], rtol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# finger_log_prior (eq. 2.12 with the flat part)
+# ---------------------------------------------------------------------------------------
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    hnp.arrays(float, (8, 4), elements=st.floats(-4, 4)),
+    hnp.arrays(float, 4, elements=st.floats(-1, 1)),
+    hnp.arrays(float, 4, elements=st.floats(0.05, 0.5)),
+    st.floats(0.5, 3.0),
+    st.floats(1e-4, 0.5),
+)
+def test_finger_log_prior(z, pred, sigma, nb, s):
+    angles = pred + z * sigma
+    got = finger_log_prior(angles, pred, sigma, nb, s)
+    assert got.shape == (8,)
+    zz = (angles - pred) / sigma  # as the function will see it, after rounding
+    inside = np.all(np.abs(zz) <= nb, axis=1)
+    near_edge = np.any(np.abs(np.abs(zz) - nb) < 1e-6, axis=1)
+    ref_in = np.log((1 - s) * np.exp(-0.5 * (zz * zz).sum(axis=1)) + s)
+    for i in range(8):
+        if near_edge[i]:
+            continue
+        if inside[i]:
+            assert got[i] == pytest.approx(ref_in[i], rel=1e-9, abs=1e-12)
+        else:
+            assert got[i] == pytest.approx(np.log(s), rel=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    hnp.arrays(float, 4, elements=st.floats(-1, 1)).filter(lambda d: np.abs(d).max() > 0.1),
+    st.floats(1.0, 3.0),
+    st.floats(1e-3, 0.3),
+)
+def test_finger_log_prior_monotone_inside(direction, nb, s):
+    """Along a ray from the prediction the prior falls until the neighbourhood's edge,
+    never below the flat part, and is the flat part beyond."""
+    pred = np.array([0.2, 0.0, 0.3, 0.1])
+    sigma = np.array([0.3, 0.07, 0.3, 0.3])
+    d = direction / np.abs(direction).max()  # |z|_inf = t along the ray
+    t = np.linspace(0, nb * 0.999, 40)
+    vals = finger_log_prior(pred + t[:, None] * d * sigma, pred, sigma, nb, s)
+    assert vals[0] == pytest.approx(0.0, abs=1e-12)  # the peak is 1 (unnormalised)
+    assert np.all(np.diff(vals) <= 1e-12)
+    assert np.all(vals > np.log(s) - 1e-12)
+    beyond = finger_log_prior(
+        pred + np.array([1.01, 2.0, 5.0])[:, None] * nb * d * sigma, pred, sigma, nb, s
+    )
+    np.testing.assert_allclose(beyond, np.log(s), rtol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# sample_mask
+# ---------------------------------------------------------------------------------------
+
+
+def sample_reference(mask, u0, v0, width, height, step):
+    out = np.zeros((height, width), bool)
+    for i in range(height):
+        for j in range(width):
+            r, c = v0 + step * i, u0 + step * j
+            if 0 <= r < mask.shape[0] and 0 <= c < mask.shape[1]:
+                out[i, j] = mask[r, c]
+    return out
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.integers(-20, 40),
+    st.integers(-20, 40),
+    st.integers(1, 30),
+    st.integers(1, 30),
+    st.sampled_from([1, 2]),
+    st.integers(0, 2**31),
+)
+def test_sample_mask_integer_windows(u0, v0, width, height, step, seed):
+    mask = np.random.default_rng(seed).random((23, 31)) < 0.5
+    win = Window(float(u0), float(v0), width, height, float(step))
+    got = sample_mask(mask, win)
+    assert got.shape == (height, width) and got.dtype == bool
+    np.testing.assert_array_equal(got, sample_reference(mask, u0, v0, width, height, step))
+    # inside the image it is plain slicing
+    if u0 >= 0 and v0 >= 0 and u0 + step * width <= 31 and v0 + step * height <= 23:
+        sl = mask[v0 : v0 + step * height : step, u0 : u0 + step * width : step]
+        np.testing.assert_array_equal(got, sl)
+
+
+def test_sample_mask_outside_is_false():
+    mask = np.ones((10, 10), bool)
+    assert not sample_mask(mask, Window(-30.0, -30.0, 10, 10, 2.0)).any()
+    assert not sample_mask(mask, Window(10.0, 0.0, 5, 5, 1.0)).any()
+    part = sample_mask(mask, Window(-2.0, 8.0, 6, 4, 1.0))
+    np.testing.assert_array_equal(part, np.outer([1, 1, 0, 0], [0, 0, 1, 1, 1, 1]).astype(bool))
