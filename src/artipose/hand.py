@@ -386,9 +386,10 @@ def finger_chain(
     r1 = base @ _rot_x(a[:, 0])
     r2 = r1 @ _rot_x(a[:, 2])
     r3 = r2 @ _rot_x(a[:, 3])
-    steps = np.stack([r1[:, :, 1], r2[:, :, 1], r3[:, :, 1]], axis=1) * shape.lengths[finger][
-        None, :, None
-    ]
+    steps = (
+        np.stack([r1[:, :, 1], r2[:, :, 1], r3[:, :, 1]], axis=1)
+        * shape.lengths[finger][None, :, None]
+    )
     local = np.zeros((len(a), 4, 3))
     local[:, 0, :2] = shape.bases[finger]
     local[:, 1:] = local[:, :1] + np.cumsum(steps, axis=1)

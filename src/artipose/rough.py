@@ -61,6 +61,8 @@ __all__ = [
     "cell_likelihood",
     "capsule_overhang",
     "palm_overhang",
+    "palm_underhang",
+    "palm_region",
     "area_rate",
     "posterior",
     "finger_log_prior",
@@ -118,6 +120,9 @@ class TrackConfig:
     chunk: int = 128
     max_palms: int = 256
     palm_rerank: int = 32
+    palms_per_prediction: int = 3
+    sigma_xpu: float = 0.0  # palm underhang (0: not used; see docs)
+    palm_opening: float = 1.4  # opening radius / the largest finger radius
     sigma_arm: float = 0.0  # rad: palm axis vs arm direction (0: not used, see docs)
     refine_top: int = 0  # kept hypotheses whose palm is refined between the grid values
     refine_iterations: int = 3
@@ -163,6 +168,7 @@ class Hypothesis:
 @dataclass(frozen=True)
 class FrameResult:
     """The beam at one frame. ``status``: 'ok'; 'initialised' (the open palm was fitted);
+    'coasting' (no candidate passed even relaxed thresholds: the predictions are kept);
     'waiting' (no initialisation yet: the first frames must show the open palm); 'lost'
     (nothing explained the silhouette and no open palm to restart from); 'no hand';
     'unreadable'."""
@@ -389,6 +395,58 @@ def palm_overhang(
     with np.errstate(divide="ignore", invalid="ignore"):
         x = np.where(area > 0, area / (shape.palm_length * contact), 0.0)
     return np.where((area > 0) & (contact == 0), np.inf, x)
+
+
+def palm_underhang(
+    shape: HandShape,
+    poses: NDArray[np.float64],
+    palm_silhouette: NDArray[np.bool_],
+    step: float,
+) -> NDArray[np.float64]:
+    """Mean *underhang* length of the palm plates of candidates (N, 25) — beyond the thesis.
+
+    ``palm_silhouette`` is the silhouette without its thin parts (a morphological opening
+    that removes the fingers; :func:`palm_region`). Its points on the hand's side of each
+    candidate's wrist line that the plate does not cover are the underhang; the contact
+    length counts those within one grid step of the plate. The same normalisation as eq.
+    2.5. Overhang (eq. 2.5) sees a plate that is too wide, this one a plate that is too
+    narrow or too short: together they make the palm's rotation about its own axes
+    (``psi``, ``chi``) visible, which overhang alone cannot.
+    """
+    win = batch_window(shape, poses, step=step)
+    sil = sample_mask(palm_silhouette, win)
+    rows, cols = np.nonzero(sil)
+    u, v = win.points()
+    pu, pv = u[cols].astype(np.float32), v[rows].astype(np.float32)
+    normals, offsets = palm_halfplanes(shape, poses)
+    normals = normals.astype(np.float32)
+    excess = np.full((len(poses), len(pu)), -np.inf, np.float32)
+    for m in range(normals.shape[1]):
+        excess = np.maximum(
+            excess,
+            normals[:, m, 0, None] * pu[None]
+            + normals[:, m, 1, None] * pv[None]
+            - offsets[:, m, None].astype(np.float32),
+        )
+    rot = palm_rotation(poses[:, 2:5])
+    axis = rot[:, :2, 1]
+    axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
+    side = (pu[None] - poses[:, 0, None]) * axis[:, 0, None] + (
+        pv[None] - poses[:, 1, None]
+    ) * axis[:, 1, None]
+    missing = (excess > 0) & (side >= 0)
+    area = missing.sum(axis=1) * step * step
+    contact = (missing & (excess <= step)).sum(axis=1) * step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(area > 0, area / (shape.palm_length * np.maximum(contact, step)), 0.0)
+
+
+def palm_region(mask: NDArray[np.bool_], radius: float) -> NDArray[np.bool_]:
+    """The silhouette without parts thinner than ``2 radius`` px (the fingers): a binary
+    opening with a disk (scikit-image)."""
+    from skimage.morphology import disk
+
+    return ndimage.binary_opening(mask, structure=disk(max(1, int(round(radius)))))
 
 
 def cell_likelihood(
@@ -791,17 +849,42 @@ class RoughTracker:
         if self.shape is None or not self._history:
             return self._start(index, feats, mask, t0)
         hyps, count, note = self._search(feats, mask)
+        status = "ok"
         if not hyps:
-            # nothing explains the frame: try a re-initialisation on an open palm
+            # nothing passed the thresholds: search again with them relaxed (the thesis'
+            # search goes on longer when the prediction fails, sec. 2.8)
+            cfg = self.config
+            self.config = replace(
+                cfg,
+                max_xp=2 * cfg.max_xp,
+                max_xft=2 * cfg.max_xft,
+                max_xfa=2 * cfg.max_xfa,
+                max_xo=2 * cfg.max_xo,
+                max_outside=min(1.0, 2 * cfg.max_outside),
+            )
+            try:
+                hyps, n2, note2 = self._search(feats, mask)
+            finally:
+                self.config = cfg
+            count += n2
+            note = "thresholds relaxed" if hyps else note2
+        if not hyps and len(feats.protrusions) == 5:
             try:
                 return self._start(index, feats, mask, t0, note="lost: re-initialised")
             except InitialisationError:
-                res = FrameResult(index, "lost", (), count, time.perf_counter() - t0, note, feats)
-                self._history = []
-                return self._record(res)
+                pass
+        if not hyps:
+            # coast on the predictions: keep the track alive for the frames to come
+            preds = self._predictions()[: self.config.beam]
+            w = np.exp([p.log_pf for p in preds])
+            hyps = tuple(
+                Hypothesis(p.pose, float(x / w.sum()), p.parent, {}, (-1,) * 5)
+                for p, x in zip(preds, w, strict=True)
+            )
+            status, note = "coasting", f"{note}; kept the prediction"
         if feats.wrist is not None:
             self._last_wrist = feats.wrist
-        res = FrameResult(index, "ok", hyps, count, time.perf_counter() - t0, note, feats)
+        res = FrameResult(index, status, hyps, count, time.perf_counter() - t0, note, feats)
         self._history.append(hyps)
         return self._record(res)
 
@@ -1006,6 +1089,9 @@ class RoughTracker:
                 count += int(ok.sum())
             lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
             lik = lik + self._arm_likelihood(batch, feats)
+            if cfg.sigma_xpu > 0:
+                xpu = palm_underhang(shape, batch, self._palm_sil(mask), cfg.palm_step_px)
+                lik = lik + cell_likelihood(xpu, np.zeros((1,)), cfg.sigma_xpu)
             for i in np.flatnonzero(xp <= cfg.max_xp):
                 lp_i = float(lp_palm[start + i])
                 good.append((batch[i], lp_i, float(xp[i]), int(gen[start + i]), lp_i + lik[i]))
@@ -1017,7 +1103,15 @@ class RoughTracker:
         if cfg.whole_hand and len(good) > cfg.good_palms:
             # re-rank the best palms by the whole-hand agreement with the fingers at their
             # predicted angles: the palm's own overhang barely sees its in-plane rotation
-            top = good[: cfg.palm_rerank]
+            # the best overall and the best few of every prediction, so that each kept
+            # hypothesis' continuation is judged (the beam's alternatives must survive)
+            chosen = set(range(min(cfg.palm_rerank, len(good))))
+            per: dict[int, int] = {}
+            for i, g in enumerate(good):
+                if per.get(g[3], 0) < cfg.palms_per_prediction:
+                    per[g[3]] = per.get(g[3], 0) + 1
+                    chosen.add(i)
+            top = [good[i] for i in sorted(chosen)]
             cand = np.array([g[0] for g in top])
             xh, xu = self._whole_hand(cand, mask)
             count += len(cand)
@@ -1028,7 +1122,14 @@ class RoughTracker:
             top = [(*g[:4], g[4] + float(e)) for g, e in zip(top, extra, strict=True)]
             good = sorted(top, key=lambda g: -g[4])
         ranked = []
-        for g in good:  # the best palms, without near-duplicates
+        order_pref = []
+        seen: set[int] = set()
+        for g in good:  # first the best palm of each prediction, then the best overall
+            if g[3] not in seen:
+                seen.add(g[3])
+                order_pref.append(g)
+        order_pref += [g for g in good if not any(g is r for r in order_pref)]
+        for g in order_pref:  # without near-duplicates
             if any(
                 np.all(np.abs(g[0][:5] - r[0][:5]) < 0.5 * steps_by_pred[g[3]][:5]) for r in ranked
             ):
@@ -1345,6 +1446,14 @@ class RoughTracker:
         stars = np.linspace(0.0, cfg.area_step / 2, 5)
         ll = cell_likelihood(np.where(np.isfinite(xo), xo, 1e3), stars, cfg.sigma_xo)
         return np.where(xo <= cfg.max_xo, ll, -np.inf), xo
+
+    def _palm_sil(self, mask):
+        """The palm's part of the silhouette (fingers opened away), cached per frame."""
+        if getattr(self, "_palm_for", None) is not mask:
+            self._palm_for = mask
+            radius = self.config.palm_opening * float(self.shape.radii[1:].max())
+            self._palm_map = palm_region(mask, radius)
+        return self._palm_map
 
     def _near(self, mask):
         """Pixels outside the silhouette that touch it (4-neighbours), cached per frame."""
