@@ -137,6 +137,7 @@ class TrackConfig:
     momentum: float = 0.7  # share of the last velocity in the linear prediction
     distinct_tip: float = 0.3  # C: finger alternatives differ at least this at the tip
     surprise_samples: int = 6  # flexion values over the whole range added to each grid
+    lineage_floor: float = 1e-3  # a lineage keeps its best child while this plausible
     distinct_keypoints: float = 0.05  # C: hypotheses closer than this are one
     distinct_palm: float = 0.1  # rad: unless psi or chi differ by more (depth ambiguity)
     whole_hand: bool = True  # add the whole-hand agreement x_h, x_u (beyond the thesis)
@@ -1169,17 +1170,38 @@ class RoughTracker:
         order = np.argsort(-post)
         kept: list[Hypothesis] = []
         kps = keypoints(shape, poses)[..., :2]
+        parents = np.array(
+            [
+                preds[gi[i]].parent if lp[i] > _LOG_TINY / 2 else hands[i][4]
+                for i in range(len(hands))
+            ]
+        )
+        # The beam: first the best continuation of every kept lineage that is still
+        # plausible (so that an alternative the image cannot yet tell apart, such as the
+        # direction of a wrist rotation, survives until it can), then the best by posterior.
+        first: list[int] = []
+        if cfg.lineage_floor > 0:
+            seen: set[int] = set()
+            for i in order:
+                if post[i] < cfg.lineage_floor * post[order[0]]:
+                    break
+                if parents[i] not in seen:
+                    seen.add(int(parents[i]))
+                    first.append(int(i))
         kept_idx: list[int] = []
-        for i in order:
-            if post[i] <= 0:
-                break
+        for i in [*first, *order]:
+            if post[i] <= 0 or i in kept_idx:
+                continue
             if any(self._same(kps[i], kps[j], poses[i], poses[j]) for j in kept_idx):
                 continue
-            kept_idx.append(i)
-            parent = preds[gi[i]].parent if lp[i] > _LOG_TINY / 2 else hands[i][4]
-            kept.append(Hypothesis(poses[i], float(post[i]), int(parent), hands[i][2], hands[i][3]))
-            if len(kept) == cfg.beam:
+            kept_idx.append(int(i))
+            if len(kept_idx) == cfg.beam:
                 break
+        kept_idx.sort(key=lambda i: -post[i])
+        for i in kept_idx:
+            kept.append(
+                Hypothesis(poses[i], float(post[i]), int(parents[i]), hands[i][2], hands[i][3])
+            )
         total = sum(h.posterior for h in kept)
         kept = [replace(h, posterior=h.posterior / total) for h in kept]
         if cfg.whole_hand and cfg.refine_top > 0:
