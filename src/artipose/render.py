@@ -165,12 +165,14 @@ def render_masks(
     palm: bool = True,
     fingers: ArrayLike | None = None,
     forearm: float = 0.0,
+    single: bool = False,
 ) -> NDArray[np.bool_]:
     """Binary silhouettes (N, height, width) of the candidates ``poses`` (N, 25).
 
     ``fingers``: (5,) bools choosing the fingers drawn (default all); ``palm``: draw the
     palm plate; ``forearm``: length (px) of the forearm capsule drawn from the wrist
-    (0: none).
+    (0: none); ``single``: test the capsules in float32 (twice as fast; pixels within
+    about 1e-4 px of a rim may differ).
     """
     p = np.atleast_2d(np.asarray(poses, float))
     u, v = window.points()
@@ -179,7 +181,10 @@ def render_masks(
     if chosen.any():
         start, end, radius = finger_segments(shape, p)
         seg = np.repeat(chosen, 3)
-        d2, _ = _capsule_distance2(u, v, start[:, seg], end[:, seg])
+        a, b, uu, vv = start[:, seg], end[:, seg], u, v
+        if single:
+            a, b, uu, vv = (x.astype(np.float32) for x in (a, b, u, v))
+        d2, _ = _capsule_distance2(uu, vv, a, b)
         mask |= (d2 <= (radius[seg] ** 2)[None, :, None, None]).any(axis=1)
     if forearm > 0:
         a, b, r = forearm_segment(shape, p, forearm)

@@ -1042,8 +1042,10 @@ class RoughTracker:
         palm_dims = np.arange(5)
         cands = []
         steps_by_pred = []
+        # eq. 2.3's D at the most probable prediction (the thesis takes it from the last
+        # estimate); the steps change slowly with the pose, so all predictions share them
+        steps = _steps(shape, preds[0].pose, cfg)
         for p in preds:
-            steps = _steps(shape, p.pose, cfg)
             steps_by_pred.append(steps)
             centre = p.pose.copy()
             if feats.wrist is not None and self._last_wrist is not None and not restart:
@@ -1286,7 +1288,7 @@ class RoughTracker:
         cfg, shape = self.config, self.shape
         step = cfg.hand_step_px
         win = batch_window(shape, poses, step=step)
-        model = render_masks(shape, poses, win)
+        model = render_masks(shape, poses, win, single=True)
         sil = sample_mask(mask, win)
         xh = mean_overhang(model, sil, shape.palm_length, step)
         u, v = win.points()
