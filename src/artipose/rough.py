@@ -556,9 +556,17 @@ def _palm_contour(shape: HandShape, pose: NDArray[np.float64]):
     return pts, np.repeat(normal, 4, axis=0), np.repeat(length / 4, 4)
 
 
-def _finger_contour(shape: HandShape, pose: NDArray[np.float64], finger: int, first: int):
-    """Contour samples of the phalanges ``first..2`` of ``finger`` (two sides of each capsule)."""
-    start, end, radius = finger_segments(shape, pose[None])
+def _finger_contour(
+    shape: HandShape,
+    pose: NDArray[np.float64],
+    finger: int,
+    first: int,
+    segments: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None,
+):
+    """Contour samples of the phalanges ``first..2`` of ``finger`` (two sides of each
+    capsule); ``segments`` is :func:`~artipose.hand.finger_segments` of ``pose`` when the
+    caller has it already."""
+    start, end, radius = segments if segments is not None else finger_segments(shape, pose[None])
     pts, nrm, ds = [], [], []
     for s in range(first, 3):
         i = 3 * finger + s
@@ -599,22 +607,24 @@ def _steps(shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig) -> NDA
     steps = np.full(POSE_SIZE, cfg.max_step)
     steps[:2] = cfg.translation_step * c
     pts, nrm, ds = _palm_contour(shape, pose)
+    segs = finger_segments(shape, pose[None])
+    contours = [_finger_contour(shape, pose, f, 0, segs) for f in range(5)]
     rot = palm_rotation(pose[2:5])
     wrist = np.array([pose[0], pose[1], 0.0])
     for k, axis in enumerate((np.array([0.0, 0.0, 1.0]), rot[:, 1], rot[:, 0])):
         d = area_rate(pts, nrm, ds, axis, wrist)
         # the fingers turn with the palm: add their contour's rate
         for f in range(5):
-            fp, fn, fd = _finger_contour(shape, pose, f, 0)
+            fp, fn, fd = contours[f]
             d += area_rate(fp, fn, fd, axis, wrist)
         steps[2 + k] = s_c / max(d, 1e-9)
     for f in range(5):
         frame, joints = _finger_axes(shape, pose, f)
         d_flex = 0.0
         for j in range(3):
-            fp, fn, fd = _finger_contour(shape, pose, f, j)
+            fp, fn, fd = _finger_contour(shape, pose, f, j, segs)
             d_flex += area_rate(fp, fn, fd, frame[:, 0], joints[j])
-        fp, fn, fd = _finger_contour(shape, pose, f, 0)
+        fp, fn, fd = contours[f]
         d_abd = area_rate(fp, fn, fd, frame[:, 2], joints[0])
         base = 5 + 4 * f
         steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
@@ -1042,10 +1052,8 @@ class RoughTracker:
         palm_dims = np.arange(5)
         cands = []
         steps_by_pred = []
-        # eq. 2.3's D at the most probable prediction (the thesis takes it from the last
-        # estimate); the steps change slowly with the pose, so all predictions share them
-        steps = _steps(shape, preds[0].pose, cfg)
         for p in preds:
+            steps = _steps(shape, p.pose, cfg)  # eq. 2.3's D at this prediction
             steps_by_pred.append(steps)
             centre = p.pose.copy()
             if feats.wrist is not None and self._last_wrist is not None and not restart:
