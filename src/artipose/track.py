@@ -59,6 +59,7 @@ __all__ = [
     "run_track",
     "evaluate_track",
     "poses_json",
+    "evaluate_scenarios",
 ]
 
 LOST_THRESHOLD = 0.25
@@ -630,3 +631,78 @@ def run_track(
         "truth": None if tpath is None else os.fspath(tpath),
     }
     return TrackReport(out, len(track.frames), tuple(written), metrics, summary)
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+
+def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
+    from .handsim import make_hand_sequence, truth_json
+
+    name, seed, beam = job
+    seq = make_hand_sequence(name, seed)
+    tracker = RoughTracker(TrackConfig(beam=beam))
+    for mask in seq.masks:
+        tracker.step(mask)
+    return evaluate_track(tracker.result(), truth_json(seq), beam=beam)
+
+
+def evaluate_scenarios(
+    scenarios: Sequence[str],
+    seeds: Sequence[int],
+    beams: Sequence[int] = (5,),
+    jobs: int = 1,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """``metrics.json`` of the default tracker on every simulated (scenario, seed, beam),
+    simulated in memory; ``jobs`` worker processes."""
+    from tqdm import tqdm
+
+    work = [(n, s, b) for b in beams for n in scenarios for s in seeds]
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs) as pool:
+            it = pool.map(_evaluate_one, work)
+            return list(tqdm(it, total=len(work), desc="evaluate", disable=not progress))
+    return [_evaluate_one(w) for w in tqdm(work, desc="evaluate", disable=not progress)]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m artipose.track``: the stage-1 criteria over scenarios and seeds."""
+    import argparse
+
+    from .handsim import SCENARIOS
+
+    parser = argparse.ArgumentParser(
+        prog="python -m artipose.track",
+        description="Track the simulated scenarios and print the stage-1 metrics per seed.",
+    )
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(6)))
+    parser.add_argument("--beams", nargs="+", type=int, default=[5])
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--json", help="also write the metrics to this file")
+    args = parser.parse_args(argv)
+    rows = evaluate_scenarios(args.scenarios, args.seeds, args.beams, args.jobs)
+    print(
+        f"{'scenario':17s} {'seed':>4s} {'beam':>4s} {'rel (smoothed)':>14s} "
+        f"{'lost':>4s} {'rel (per frame)':>15s} {'lost':>4s} {'s/frame':>7s}"
+    )
+    for m in rows:
+        sm, pf = m["smoothed"], m["per_frame"]
+        print(
+            f"{m['scenario']:17s} {m['seed']:4d} {m['beam']:4d} "
+            f"{sm['mean_keypoint_error_rel']:14.3f} {sm['lost_frames']:4d} "
+            f"{pf['mean_keypoint_error_rel']:15.3f} {pf['lost_frames']:4d} "
+            f"{m['seconds_per_frame']:7.3f}"
+        )
+    if args.json:
+        from .output import write_json
+
+        write_json(args.json, rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
