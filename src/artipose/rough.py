@@ -842,6 +842,7 @@ class RoughTracker:
         self._limits = pose_limits()
         self._sigma: NDArray[np.float64] | None = None
         self._last_wrist: NDArray[np.float64] | None = None
+        self._wide = False  # inside the wider search of a failed prediction
 
     # -- public -------------------------------------------------------------------------
     def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
@@ -1030,10 +1031,12 @@ class RoughTracker:
         if cfg.whole_hand and cfg.expand > 1 and worst > cfg.expand_xh:
             sig = self._sigma.copy()
             self._sigma = sig * np.r_[np.full(5, cfg.expand), np.ones(20)]
+            self._wide = True
             try:
                 wide, n2, note2 = self._search_once(feats, mask, restart)
             finally:
                 self._sigma = sig
+                self._wide = False
             count += n2
             best2 = min((h.scores.get("x_h", 0.0) for h in wide), default=np.inf)
             if best2 < worst:
@@ -1117,6 +1120,10 @@ class RoughTracker:
             # the best overall and the best few of every prediction, so that each kept
             # hypothesis' continuation is judged (the beam's alternatives must survive)
             chosen = set(range(min(cfg.palm_rerank, len(good))))
+            if self._wide:
+                # the prediction failed: also judge the palms that fit best by themselves
+                by_fit = sorted(range(len(good)), key=lambda i: -(good[i][4] - good[i][1]))
+                chosen |= set(by_fit[: cfg.palm_rerank])
             per: dict[int, int] = {}
             for i, g in enumerate(good):
                 if per.get(g[3], 0) < cfg.palms_per_prediction:
