@@ -127,7 +127,7 @@ class TrackConfig:
     refine_top: int = 0  # kept hypotheses whose palm is refined between the grid values
     refine_iterations: int = 3
     expand: float = 2.0  # widen the palm's neighbourhood this much when the prediction failed
-    expand_xh: float = 0.08  # ... i.e. when the best hand's whole-hand overhang exceeds this
+    expand_xh: float = 0.06  # ... i.e. when the best hand's whole-hand overhang exceeds this
     palm_margin: float = 1.0
     prior_floor: float = 1e-4
     max_predictions: int = 8
