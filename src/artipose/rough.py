@@ -126,6 +126,8 @@ class TrackConfig:
     sigma_arm: float = 0.0  # rad: palm axis vs arm direction (0: not used, see docs)
     refine_top: int = 0  # kept hypotheses whose palm is refined between the grid values
     refine_iterations: int = 3
+    palm_surprise: float = 0.01  # flat share of the palm's prior; > 0 enables the global search
+    global_xh: float = 0.08  # ... run when the best hand's whole-hand overhang still exceeds this
     expand: float = 2.0  # widen the palm's neighbourhood this much when the prediction failed
     expand_xh: float = 0.06  # ... i.e. when the best hand's whole-hand overhang exceeds this
     palm_margin: float = 1.0
@@ -843,6 +845,7 @@ class RoughTracker:
         self._sigma: NDArray[np.float64] | None = None
         self._last_wrist: NDArray[np.float64] | None = None
         self._wide = False  # inside the wider search of a failed prediction
+        self._global = False  # inside the global palm search after that
 
     # -- public -------------------------------------------------------------------------
     def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
@@ -1008,6 +1011,11 @@ class RoughTracker:
             z = (poses[:, palm] - p.pose[palm]) / sig[palm]
             inside = np.all(np.abs(z) <= vlim + 1e-9, axis=1)
             t = np.where(inside, p.log_pf - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+            if self._global and self.config.palm_surprise > 0 and len(palm):
+                # only once the prediction has failed twice (see _search)
+                s_p = self.config.palm_surprise
+                g = np.where(inside, np.log1p(-s_p) - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+                t = p.log_pf + np.logaddexp(g, np.log(s_p))
             for f in range(5):
                 b = 5 + 4 * f
                 if b in dims:
@@ -1040,7 +1048,17 @@ class RoughTracker:
             count += n2
             best2 = min((h.scores.get("x_h", 0.0) for h in wide), default=np.inf)
             if best2 < worst:
-                return wide, count, (note2 + " (wider search)").strip()
+                hyps, worst, note = wide, best2, (note2 + " (wider search)").strip()
+        if cfg.whole_hand and cfg.palm_surprise > 0 and worst > cfg.global_xh:
+            self._global = True
+            try:
+                far, n3, note3 = self._search_once(feats, mask, restart)
+            finally:
+                self._global = False
+            count += n3
+            best3 = min((h.scores.get("x_h", 0.0) for h in far), default=np.inf)
+            if best3 < worst:
+                return far, count, (note3 + " (global palm search)").strip()
         return hyps, count, note
 
     def _search_once(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
@@ -1110,6 +1128,34 @@ class RoughTracker:
                 lp_i = float(lp_palm[start + i])
                 good.append((batch[i], lp_i, float(xp[i]), int(gen[start + i]), lp_i + lik[i]))
             start += cfg.chunk
+        if self._global:
+            # the prediction failed twice: a coarse grid over the palm's whole range of
+            # rotation about its own axes, at the wrist's anchor (beyond the thesis)
+            p0 = preds[0]
+            centre = p0.pose.copy()
+            if feats.wrist is not None and self._last_wrist is not None and not restart:
+                centre[:2] = p0.last[:2] + (feats.wrist - self._last_wrist)
+            lim = self._limits
+            axes = [
+                centre[2] + np.linspace(-0.5, 0.5, 7),
+                np.linspace(lim[3, 0] * 0.9, lim[3, 1] * 0.9, 13),
+                np.linspace(lim[4, 0] * 0.75, lim[4, 1] * 0.75, 9),
+            ]
+            mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            far = np.tile(centre, (len(mesh), 1))
+            far[:, 2:5] = mesh
+            lp_far, _ = self._log_prior(far, preds, palm_dims)
+            for lo in range(0, len(far), cfg.chunk):
+                batch = far[lo : lo + cfg.chunk]
+                ok = self._reach(batch, feats)
+                xp = np.full(len(batch), np.inf)
+                if ok.any():
+                    xp[ok] = palm_overhang(shape, batch[ok], mask, cfg.palm_step_px)
+                    count += int(ok.sum())
+                lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
+                for i in np.flatnonzero(xp <= cfg.max_xp):
+                    lp_i = float(lp_far[lo + i])
+                    good.append((batch[i], lp_i, float(xp[i]), 0, lp_i + lik[i]))
         if not good:
             self._sigma = sig
             return (), count, "no palm candidate fits"
@@ -1120,7 +1166,7 @@ class RoughTracker:
             # the best overall and the best few of every prediction, so that each kept
             # hypothesis' continuation is judged (the beam's alternatives must survive)
             chosen = set(range(min(cfg.palm_rerank, len(good))))
-            if self._wide:
+            if self._wide or self._global:
                 # the prediction failed: also judge the palms that fit best by themselves
                 by_fit = sorted(range(len(good)), key=lambda i: -(good[i][4] - good[i][1]))
                 chosen |= set(by_fit[: cfg.palm_rerank])
