@@ -127,7 +127,7 @@ class TrackConfig:
     refine_top: int = 0  # kept hypotheses whose palm is refined between the grid values
     refine_iterations: int = 3
     palm_surprise: float = 0.01  # flat share of the palm's prior; > 0 enables the global search
-    global_xh: float = 0.08  # ... run when the best hand's whole-hand overhang still exceeds this
+    global_xh: float = 0.06  # ... run when the best hand's whole-hand overhang still exceeds this
     expand: float = 2.0  # widen the palm's neighbourhood this much when the prediction failed
     expand_xh: float = 0.06  # ... i.e. when the best hand's whole-hand overhang exceeds this
     palm_margin: float = 1.0
