@@ -20,6 +20,10 @@ the wrist found in the image (the thesis' arm/wrist feature) rather than on the 
 prediction when a wrist was found; the ideal score ``x_p*`` of eq. 2.8 is taken linear
 across the cell with the value a full quantisation step produces, instead of rendering the
 neighbours; on the first frame the finger lengths are measured from the stretched fingers.
+Additions (beyond the thesis, each documented where it is): the whole-hand agreement
+``x_h``/``x_u``, a flat share in each finger's prior, a damped prediction, a wider and
+then a global palm search when the best hand fits badly, and a beam that keeps every
+plausible lineage's best continuation.
 """
 
 from __future__ import annotations
