@@ -29,7 +29,7 @@ plausible lineage's best continuation.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -65,14 +65,11 @@ __all__ = [
     "cell_likelihood",
     "capsule_overhang",
     "palm_overhang",
-    "palm_underhang",
-    "palm_region",
     "area_rate",
     "posterior",
     "finger_log_prior",
     "backtrack",
     "RoughTracker",
-    "track_masks",
 ]
 
 _LOG_TINY = -1e30
@@ -125,11 +122,6 @@ class TrackConfig:
     max_palms: int = 256
     palm_rerank: int = 32
     palms_per_prediction: int = 3
-    sigma_xpu: float = 0.0  # palm underhang (0: not used; see docs)
-    palm_opening: float = 1.4  # opening radius / the largest finger radius
-    sigma_arm: float = 0.0  # rad: palm axis vs arm direction (0: not used, see docs)
-    refine_top: int = 0  # kept hypotheses whose palm is refined between the grid values
-    refine_iterations: int = 3
     palm_surprise: float = 0.01  # flat share of the palm's prior; > 0 enables the global search
     global_xh: float = 0.06  # ... run when the best hand's whole-hand overhang still exceeds this
     expand: float = 2.0  # widen the palm's neighbourhood this much when the prediction failed
@@ -216,6 +208,15 @@ def sample_mask(mask: NDArray[np.bool_], window: Window) -> NDArray[np.bool_]:
     return out
 
 
+def _mean_length(
+    area: NDArray[np.float64], contact: NDArray[np.float64], c_scale: float
+) -> NDArray[np.float64]:
+    """Eq. 2.5's ratio ``area / (c_scale contact)``: 0 with no area, ``inf`` with area but
+    no contact."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(area > 0, area / (c_scale * contact), 0.0)
+
+
 def mean_overhang(
     model: NDArray[np.bool_], silhouette: NDArray[np.bool_], c_scale: float, step: float = 1.0
 ) -> NDArray[np.float64]:
@@ -232,9 +233,7 @@ def mean_overhang(
     over = model & outside
     area = over.sum(axis=(-2, -1)) * step * step
     contact = (model & near).sum(axis=(-2, -1)) * step
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = np.where(area > 0, area / (c_scale * contact), 0.0)
-    return np.where((area > 0) & (contact == 0), np.inf, x)
+    return _mean_length(area, contact, c_scale)
 
 
 def _along(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -368,9 +367,7 @@ def capsule_overhang(
     wts = np.broadcast_to(weight, inside.shape)
     area = (wts * out).sum(axis=(1, 2, 3))
     contact = (wts * touch).sum(axis=(1, 2, 3))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = np.where(area > 0, area / (c_scale * contact), 0.0)
-    return np.where((area > 0) & (contact == 0), np.inf, x)
+    return _mean_length(area, contact, c_scale)
 
 
 def palm_overhang(
@@ -399,61 +396,7 @@ def palm_overhang(
         ).astype(np.float32)
     area = inside.sum(axis=1) * step * step
     contact = (inside & is_near[None]).sum(axis=1) * step
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = np.where(area > 0, area / (shape.palm_length * contact), 0.0)
-    return np.where((area > 0) & (contact == 0), np.inf, x)
-
-
-def palm_underhang(
-    shape: HandShape,
-    poses: NDArray[np.float64],
-    palm_silhouette: NDArray[np.bool_],
-    step: float,
-) -> NDArray[np.float64]:
-    """Mean *underhang* length of the palm plates of candidates (N, 25) — beyond the thesis.
-
-    ``palm_silhouette`` is the silhouette without its thin parts (a morphological opening
-    that removes the fingers; :func:`palm_region`). Its points on the hand's side of each
-    candidate's wrist line that the plate does not cover are the underhang; the contact
-    length counts those within one grid step of the plate. The same normalisation as eq.
-    2.5. Overhang (eq. 2.5) sees a plate that is too wide, this one a plate that is too
-    narrow or too short: together they make the palm's rotation about its own axes
-    (``psi``, ``chi``) visible, which overhang alone cannot.
-    """
-    win = batch_window(shape, poses, step=step)
-    sil = sample_mask(palm_silhouette, win)
-    rows, cols = np.nonzero(sil)
-    u, v = win.points()
-    pu, pv = u[cols].astype(np.float32), v[rows].astype(np.float32)
-    normals, offsets = palm_halfplanes(shape, poses)
-    normals = normals.astype(np.float32)
-    excess = np.full((len(poses), len(pu)), -np.inf, np.float32)
-    for m in range(normals.shape[1]):
-        excess = np.maximum(
-            excess,
-            normals[:, m, 0, None] * pu[None]
-            + normals[:, m, 1, None] * pv[None]
-            - offsets[:, m, None].astype(np.float32),
-        )
-    rot = palm_rotation(poses[:, 2:5])
-    axis = rot[:, :2, 1]
-    axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
-    side = (pu[None] - poses[:, 0, None]) * axis[:, 0, None] + (
-        pv[None] - poses[:, 1, None]
-    ) * axis[:, 1, None]
-    missing = (excess > 0) & (side >= 0)
-    area = missing.sum(axis=1) * step * step
-    contact = (missing & (excess <= step)).sum(axis=1) * step
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(area > 0, area / (shape.palm_length * np.maximum(contact, step)), 0.0)
-
-
-def palm_region(mask: NDArray[np.bool_], radius: float) -> NDArray[np.bool_]:
-    """The silhouette without parts thinner than ``2 radius`` px (the fingers): a binary
-    opening with a disk (scikit-image)."""
-    from skimage.morphology import disk
-
-    return ndimage.binary_opening(mask, structure=disk(max(1, int(round(radius)))))
+    return _mean_length(area, contact, shape.palm_length)
 
 
 def cell_likelihood(
@@ -696,6 +639,7 @@ def initialise(
     mask: NDArray[np.bool_],
     side: str = "right",
     base: HandShape | None = None,
+    axis_ratio: float | None = None,
 ) -> tuple[HandShape, NDArray[np.float64], tuple[int, ...]]:
     """Fit the default hand to the first frame's open palm (sec. 2.4).
 
@@ -703,7 +647,8 @@ def initialise(
     ends; the palm's in-plane rotation comes from the wrist and the centroid of the other
     four protrusions' palm-side ends; ``C_scale`` from the palm axis, calibrated once on the
     model's own rendering; then wrist, rotation and scale are refined by silhouette overlap
-    and each finger's length is measured from its stretched protrusion.
+    and each finger's length is measured from its stretched protrusion. ``axis_ratio``:
+    that calibration (apparent palm axis / palm length of ``base``) when already measured.
     Returns the hand shape (px), the pose (25,) and the protrusion index per finger.
     """
     if features.wrist is None:
@@ -732,7 +677,7 @@ def initialise(
     axis = centroid - wrist
     # calibrate: the same measurement on the model's own open-palm rendering
     phi = float(np.arctan2(axis[0], -axis[1]))
-    ratio = _palm_axis_ratio(base, side)
+    ratio = axis_ratio if axis_ratio is not None else _palm_axis_ratio(base)
     c_scale = float(np.linalg.norm(axis)) / ratio
     shape = base.scaled(c_scale / base.palm_length)
     pose = open_pose(wrist, phi)
@@ -750,7 +695,7 @@ def initialise(
     return shape, pose, assignment
 
 
-def _palm_axis_ratio(base: HandShape, side: str) -> float:
+def _palm_axis_ratio(base: HandShape) -> float:
     """Apparent palm axis (wrist to centroid of the 4 finger cut points) / palm length,
     measured on the model's own open-palm silhouette."""
     shape = base.scaled(60.0 / base.palm_length)
@@ -850,6 +795,9 @@ class RoughTracker:
         self._last_wrist: NDArray[np.float64] | None = None
         self._wide = False  # inside the wider search of a failed prediction
         self._global = False  # inside the global palm search after that
+        self._near_for: NDArray[np.bool_] | None = None  # the frame _near_map belongs to
+        self._near_map: NDArray[np.bool_] | None = None
+        self._axis_ratio: float | None = None  # _palm_axis_ratio of the base hand, once
 
     # -- public -------------------------------------------------------------------------
     def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
@@ -928,7 +876,11 @@ class RoughTracker:
 
     def _start(self, index, feats, mask, t0, note: str = "") -> FrameResult:
         try:
-            shape, pose, assignment = initialise(feats, mask, self.config.side, self.base)
+            if self._axis_ratio is None:
+                self._axis_ratio = _palm_axis_ratio(self.base)
+            shape, pose, assignment = initialise(
+                feats, mask, self.config.side, self.base, self._axis_ratio
+            )
         except InitialisationError as err:
             if note:
                 raise
@@ -1034,36 +986,43 @@ class RoughTracker:
         return np.logaddexp.reduce(terms, axis=0), np.argmax(terms, axis=0)
 
     def _search(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
-        """One frame's search; when even the best hand explains the silhouette poorly
-        (the prediction failed, sec. 2.8), search again with a wider neighbourhood of the
-        palm and keep the better of the two."""
-        hyps, count, note = self._search_once(feats, mask, restart)
+        """One frame's search. When even the best hand explains the silhouette poorly (the
+        prediction failed, sec. 2.8), search again with a wider neighbourhood of the palm,
+        and if that still fits badly, over the palm's whole range (the global search);
+        keep whichever fits best."""
         cfg = self.config
-        worst = min((h.scores.get("x_h", 0.0) for h in hyps), default=np.inf)
-        if cfg.whole_hand and cfg.expand > 1 and worst > cfg.expand_xh:
-            sig = self._sigma.copy()
-            self._sigma = sig * np.r_[np.full(5, cfg.expand), np.ones(20)]
-            self._wide = True
-            try:
-                wide, n2, note2 = self._search_once(feats, mask, restart)
-            finally:
-                self._sigma = sig
-                self._wide = False
-            count += n2
-            best2 = min((h.scores.get("x_h", 0.0) for h in wide), default=np.inf)
-            if best2 < worst:
-                hyps, worst, note = wide, best2, (note2 + " (wider search)").strip()
-        if cfg.whole_hand and cfg.palm_surprise > 0 and worst > cfg.global_xh:
-            self._global = True
-            try:
-                far, n3, note3 = self._search_once(feats, mask, restart)
-            finally:
-                self._global = False
-            count += n3
-            best3 = min((h.scores.get("x_h", 0.0) for h in far), default=np.inf)
-            if best3 < worst:
-                return far, count, (note3 + " (global palm search)").strip()
+
+        def fit(hyps) -> float:  # the best whole-hand overhang
+            return min((h.scores.get("x_h", 0.0) for h in hyps), default=np.inf)
+
+        hyps, count, note = self._search_once(feats, mask, restart)
+        best = fit(hyps)
+        stages = []
+        if cfg.whole_hand and cfg.expand > 1:
+            stages.append(("wide", cfg.expand_xh, "wider search"))
+        if cfg.whole_hand and cfg.palm_surprise > 0:
+            stages.append(("global", cfg.global_xh, "global palm search"))
+        for mode, threshold, label in stages:
+            if best <= threshold:
+                continue
+            found, n, found_note = self._search_in(mode, feats, mask, restart)
+            count += n
+            if fit(found) < best:
+                hyps, best, note = found, fit(found), f"{found_note} ({label})".strip()
         return hyps, count, note
+
+    def _search_in(self, mode: str, feats: Features, mask, restart: bool):
+        """:meth:`_search_once` in the ``'wide'`` mode (the palm's neighbourhood widened
+        ``expand`` times) or the ``'global'`` one (see :meth:`_search_once`)."""
+        sig = self._sigma.copy()
+        if mode == "wide":
+            self._sigma = sig * np.r_[np.full(5, self.config.expand), np.ones(20)]
+        self._wide, self._global = mode == "wide", mode == "global"
+        try:
+            return self._search_once(feats, mask, restart)
+        finally:
+            self._sigma = sig
+            self._wide = self._global = False
 
     def _search_once(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
         cfg, shape = self.config, self.shape
@@ -1080,10 +1039,7 @@ class RoughTracker:
         for p in preds:
             steps = _steps(shape, p.pose, cfg)  # eq. 2.3's D at this prediction
             steps_by_pred.append(steps)
-            centre = p.pose.copy()
-            if feats.wrist is not None and self._last_wrist is not None and not restart:
-                # the wrist moves as the observed wrist does (see module docstring)
-                centre[:2] = p.last[:2] + (feats.wrist - self._last_wrist)
+            centre = self._anchor(p, feats, restart)
             axes = []
             for k in range(5):
                 half = cfg.neighbourhood * self._sigma[k]
@@ -1124,10 +1080,6 @@ class RoughTracker:
                 xp[ok] = palm_overhang(shape, batch[ok], mask, cfg.palm_step_px)
                 count += int(ok.sum())
             lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
-            lik = lik + self._arm_likelihood(batch, feats)
-            if cfg.sigma_xpu > 0:
-                xpu = palm_underhang(shape, batch, self._palm_sil(mask), cfg.palm_step_px)
-                lik = lik + cell_likelihood(xpu, np.zeros((1,)), cfg.sigma_xpu)
             for i in np.flatnonzero(xp <= cfg.max_xp):
                 lp_i = float(lp_palm[start + i])
                 good.append((batch[i], lp_i, float(xp[i]), int(gen[start + i]), lp_i + lik[i]))
@@ -1135,10 +1087,7 @@ class RoughTracker:
         if self._global:
             # the prediction failed twice: a coarse grid over the palm's whole range of
             # rotation about its own axes, at the wrist's anchor (beyond the thesis)
-            p0 = preds[0]
-            centre = p0.pose.copy()
-            if feats.wrist is not None and self._last_wrist is not None and not restart:
-                centre[:2] = p0.last[:2] + (feats.wrist - self._last_wrist)
+            centre = self._anchor(preds[0], feats, restart)
             lim = self._limits
             axes = [
                 centre[2] + np.linspace(-0.5, 0.5, 7),
@@ -1181,12 +1130,8 @@ class RoughTracker:
                     chosen.add(i)
             top = [good[i] for i in sorted(chosen)]
             cand = np.array([g[0] for g in top])
-            xh, xu = self._whole_hand(cand, mask)
+            extra, _, _ = self._whole_hand_loglik(cand, mask)
             count += len(cand)
-            zero = np.zeros((1,))
-            extra = cell_likelihood(xh, zero, cfg.sigma_xh) + cell_likelihood(
-                xu, zero, cfg.sigma_xu
-            )
             top = [(*g[:4], g[4] + float(e)) for g, e in zip(top, extra, strict=True)]
             good = sorted(top, key=lambda g: -g[4])
         ranked = []
@@ -1214,7 +1159,6 @@ class RoughTracker:
         for p_i, pose, lik, scores, assign in found:
             xp = ranked[p_i][2]
             lik += float(cell_likelihood(np.array(xp), stars, cfg.sigma_xp))
-            lik += float(self._arm_likelihood(pose[None], feats)[0])
             hands.append((pose, lik, {"x_p": xp, **scores}, assign, preds[palm_gen[p_i]].parent))
         if not hands:
             self._sigma = sig
@@ -1223,14 +1167,8 @@ class RoughTracker:
         lp, gi = self._log_prior(poses, preds, np.arange(POSE_SIZE))
         lik = np.array([h[1] for h in hands])
         if cfg.whole_hand:
-            xh, xu = self._whole_hand(poses, mask)
+            lik, xh, xu = self._whole_hand_loglik(poses, mask, lik)
             count += len(poses)
-            zero = np.zeros((1,))
-            lik = (
-                lik
-                + cell_likelihood(xh, zero, cfg.sigma_xh)
-                + cell_likelihood(xu, zero, cfg.sigma_xu)
-            )
             for h, a, b in zip(hands, xh, xu, strict=True):
                 h[2]["x_h"], h[2]["x_u"] = float(a), float(b)
         post = posterior(lp, lik)
@@ -1271,68 +1209,8 @@ class RoughTracker:
             )
         total = sum(h.posterior for h in kept)
         kept = [replace(h, posterior=h.posterior / total) for h in kept]
-        if cfg.whole_hand and cfg.refine_top > 0:
-            refined, n = self._refine_palms(kept[: cfg.refine_top], mask, steps_by_pred[0])
-            kept = refined + kept[cfg.refine_top :]
-            count += n
         self._sigma = sig
         return tuple(kept), count, ""
-
-    def _refine_palms(self, hyps, mask, steps):
-        """Beyond the thesis: a short coordinate search on the palm (wrist, phi, psi, chi)
-        of the best kept hypotheses, on the whole-hand agreement, between the grid values.
-        It keeps a palm whose quantised search drifted (a wrong wrist compensated by a
-        wrong rotation) from staying there."""
-        cfg = self.config
-        zero = np.zeros((1,))
-        count = 0
-
-        def score(poses):
-            xh, xu = self._whole_hand(poses, mask)
-            ll = cell_likelihood(xh, zero, cfg.sigma_xh) + cell_likelihood(xu, zero, cfg.sigma_xu)
-            return ll, xh, xu
-
-        out = []
-        delta = steps[:5] * np.array([1.0, 1.0, 0.5, 0.5, 0.5])
-        for h in hyps:
-            pose = h.pose.copy()
-            best, bxh, bxu = score(pose[None])
-            best, bxh, bxu = float(best[0]), float(bxh[0]), float(bxu[0])
-            d = delta.copy()
-            for _ in range(cfg.refine_iterations):
-                cand = np.repeat(pose[None], 10, axis=0)
-                for k in range(5):
-                    cand[2 * k, k] += d[k]
-                    cand[2 * k + 1, k] -= d[k]
-                cand[:, :5] = np.clip(cand[:, :5], self._limits[:5, 0], self._limits[:5, 1])
-                ll, xh, xu = score(cand)
-                count += len(cand)
-                i = int(np.argmax(ll))
-                if ll[i] > best:
-                    best, bxh, bxu = float(ll[i]), float(xh[i]), float(xu[i])
-                    pose = cand[i]
-                else:
-                    d = d / 2
-            out.append(replace(h, pose=pose, scores={**h.scores, "x_h": bxh, "x_u": bxu}))
-        return out, count
-
-    def _arm_likelihood(self, poses, feats: Features) -> NDArray[np.float64]:
-        """Log likelihood of the palm's in-plane rotation given the arm's direction in the
-        image (the arm feature of sec. 2.3): ``N(phi; phi_arm, sigma_arm^2)``. The forearm
-        continues the palm's axis up to the wrist's radial/ulnar deviation, which
-        ``sigma_arm`` allows for. Zero when no arm was found or the wrist came from the
-        fallback of fig. 2.9."""
-        cfg = self.config
-        arm = feats.arm_direction
-        if arm is None or feats.wrist_from_fallback or cfg.sigma_arm <= 0:
-            return np.zeros(len(poses))
-        up = -np.asarray(arm, float)
-        phi_arm = np.arctan2(up[0], -up[1])
-        rot = palm_rotation(poses[:, 2:5])
-        axis = rot[:, :2, 1]  # the palm's projected distal axis
-        phi = np.arctan2(axis[:, 0], -axis[:, 1])
-        d = np.angle(np.exp(1j * (phi - phi_arm)))
-        return -0.5 * (d / cfg.sigma_arm) ** 2
 
     def _same(self, ka, kb, pa, pb) -> bool:
         """Two candidates are one hypothesis when their image keypoints agree and their
@@ -1342,6 +1220,17 @@ class RoughTracker:
             np.linalg.norm(ka - kb, axis=1).mean() < cfg.distinct_keypoints * self.shape.palm_length
         )
         return bool(close and np.all(np.abs(pa[3:5] - pb[3:5]) < cfg.distinct_palm))
+
+    def _whole_hand_loglik(self, poses, mask, base=0.0):
+        """``base`` (N,) plus the log likelihood of the whole-hand agreement, with ``x_h``
+        and ``x_u`` (N,)."""
+        cfg = self.config
+        xh, xu = self._whole_hand(poses, mask)
+        zero = np.zeros((1,))
+        ll = (
+            base + cell_likelihood(xh, zero, cfg.sigma_xh) + cell_likelihood(xu, zero, cfg.sigma_xu)
+        )
+        return ll, xh, xu
 
     def _whole_hand(self, poses, mask):
         """Whole-hand agreement (beyond the thesis): the mean overhang length of the whole
@@ -1368,8 +1257,7 @@ class RoughTracker:
         area = missing.sum(axis=(1, 2)) * step * step
         near = ndimage.binary_dilation(model, structure=np.ones((1, 3, 3), bool)) & ~model
         contact = (missing & near).sum(axis=(1, 2)) * step
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xu = np.where(area > 0, area / (shape.palm_length * np.maximum(contact, step)), 0.0)
+        xu = _mean_length(area, np.maximum(contact, step), shape.palm_length)
         return np.where(np.isfinite(xh), xh, 1e3), xu
 
     def _reach(self, palms: NDArray[np.float64], feats: Features) -> NDArray[np.bool_]:
@@ -1536,17 +1424,17 @@ class RoughTracker:
         ll = cell_likelihood(np.where(np.isfinite(xo), xo, 1e3), stars, cfg.sigma_xo)
         return np.where(xo <= cfg.max_xo, ll, -np.inf), xo
 
-    def _palm_sil(self, mask):
-        """The palm's part of the silhouette (fingers opened away), cached per frame."""
-        if getattr(self, "_palm_for", None) is not mask:
-            self._palm_for = mask
-            radius = self.config.palm_opening * float(self.shape.radii[1:].max())
-            self._palm_map = palm_region(mask, radius)
-        return self._palm_map
+    def _anchor(self, pred: _Prediction, feats: Features, restart: bool) -> NDArray[np.float64]:
+        """The centre of a prediction's palm grid: the prediction, with the wrist moved from
+        its last estimate as much as the observed wrist moved (see module docstring)."""
+        centre = pred.pose.copy()
+        if feats.wrist is not None and self._last_wrist is not None and not restart:
+            centre[:2] = pred.last[:2] + (feats.wrist - self._last_wrist)
+        return centre
 
     def _near(self, mask):
         """Pixels outside the silhouette that touch it (4-neighbours), cached per frame."""
-        if getattr(self, "_near_for", None) is not mask:
+        if self._near_for is not mask:
             self._near_for = mask
             self._near_map = ndimage.binary_dilation(mask) & ~mask
         return self._near_map
@@ -1689,18 +1577,3 @@ class RoughTracker:
         if any(not pk for pk in picks):
             return None
         return picks
-
-
-def track_masks(
-    masks: Iterable[NDArray[np.bool_] | None],
-    config: TrackConfig | None = None,
-    base: HandShape | None = None,
-    errors: Iterable[str | None] | None = None,
-) -> Iterator[FrameResult]:
-    """Run the tracker over a sequence of masks, yielding each frame's result (use
-    :class:`RoughTracker` directly when the tree and the smoothed path are needed)."""
-    tracker = RoughTracker(config, base)
-    errs = iter(errors) if errors is not None else None
-    for mask in masks:
-        err = next(errs) if errs is not None else None
-        yield tracker.step(mask, err)
