@@ -607,6 +607,12 @@ def _sigmas(shape: HandShape, cfg: TrackConfig) -> NDArray[np.float64]:
     return s
 
 
+def _xp_stars(cfg: TrackConfig) -> NDArray[np.float64]:
+    """Ideal palm overhang ``x_p*`` across a quantisation cell (eq. 2.8; see the module
+    docstring): linear from 0 to a quarter of ``S_c / C^2``."""
+    return np.linspace(0.0, cfg.area_step / 4, 5)
+
+
 def _grid(centre: float, step: float, half_width: float, lo: float, hi: float, most: int = 9):
     """Values ``centre + k step`` within ``half_width`` and the limits; the step grows when
     more than ``most`` values would be needed."""
@@ -1060,7 +1066,7 @@ class RoughTracker:
         # its value at x_p = 0, so once the prior of the next chunk plus that bound falls
         # below the good_palms-th best score found, no later palm can enter the ranking:
         # the search stops there (or at max_palms, or at the prior floor).
-        stars = np.linspace(0.0, cfg.area_step / 4, 5)  # x_p* across the cell
+        stars = _xp_stars(cfg)
         bound = float(cell_likelihood(np.array(0.0), stars, cfg.sigma_xp))
         good: list[tuple[NDArray[np.float64], float, float, int, float]] = []
         start = 0
@@ -1073,16 +1079,7 @@ class RoughTracker:
                 if lp_palm[start] + bound < kth - cfg.palm_margin:
                     break
             chunk = slice(start, start + cfg.chunk)
-            batch = palms[chunk]
-            ok = self._reach(batch, feats)
-            xp = np.full(len(batch), np.inf)
-            if ok.any():
-                xp[ok] = palm_overhang(shape, batch[ok], mask, cfg.palm_step_px)
-                count += int(ok.sum())
-            lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
-            for i in np.flatnonzero(xp <= cfg.max_xp):
-                lp_i = float(lp_palm[start + i])
-                good.append((batch[i], lp_i, float(xp[i]), int(gen[start + i]), lp_i + lik[i]))
+            count += self._score_palms(palms[chunk], lp_palm[chunk], gen[chunk], feats, mask, good)
             start += cfg.chunk
         if self._global:
             # the prediction failed twice: a coarse grid over the palm's whole range of
@@ -1098,17 +1095,12 @@ class RoughTracker:
             far = np.tile(centre, (len(mesh), 1))
             far[:, 2:5] = mesh
             lp_far, _ = self._log_prior(far, preds, palm_dims)
+            zeros = np.zeros(len(far), int)  # scored under the most probable prediction
             for lo in range(0, len(far), cfg.chunk):
-                batch = far[lo : lo + cfg.chunk]
-                ok = self._reach(batch, feats)
-                xp = np.full(len(batch), np.inf)
-                if ok.any():
-                    xp[ok] = palm_overhang(shape, batch[ok], mask, cfg.palm_step_px)
-                    count += int(ok.sum())
-                lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
-                for i in np.flatnonzero(xp <= cfg.max_xp):
-                    lp_i = float(lp_far[lo + i])
-                    good.append((batch[i], lp_i, float(xp[i]), 0, lp_i + lik[i]))
+                chunk = slice(lo, lo + cfg.chunk)
+                count += self._score_palms(
+                    far[chunk], lp_far[chunk], zeros[chunk], feats, mask, good
+                )
         if not good:
             self._sigma = sig
             return (), count, "no palm candidate fits"
@@ -1423,6 +1415,22 @@ class RoughTracker:
         stars = np.linspace(0.0, cfg.area_step / 2, 5)
         ll = cell_likelihood(np.where(np.isfinite(xo), xo, 1e3), stars, cfg.sigma_xo)
         return np.where(xo <= cfg.max_xo, ll, -np.inf), xo
+
+    def _score_palms(self, batch, log_prior, gen, feats: Features, mask, good: list) -> int:
+        """Sec. 2.6.1 for a chunk of palm candidates: the reach test, then ``x_p`` (eq. 2.5)
+        and its cell likelihood; appends (pose, log prior, x_p, prediction, score) of each
+        palm that passes to ``good`` and returns how many palms were rendered."""
+        cfg = self.config
+        stars = _xp_stars(cfg)
+        ok = self._reach(batch, feats)
+        xp = np.full(len(batch), np.inf)
+        if ok.any():
+            xp[ok] = palm_overhang(self.shape, batch[ok], mask, cfg.palm_step_px)
+        lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
+        for i in np.flatnonzero(xp <= cfg.max_xp):
+            lp_i = float(log_prior[i])
+            good.append((batch[i], lp_i, float(xp[i]), int(gen[i]), lp_i + lik[i]))
+        return int(ok.sum())
 
     def _anchor(self, pred: _Prediction, feats: Features, restart: bool) -> NDArray[np.float64]:
         """The centre of a prediction's palm grid: the prediction, with the wrist moved from
