@@ -10,6 +10,7 @@ from artipose.hand import (
     KEYPOINT_NAMES,
     POSE_SIZE,
     default_hand,
+    finger_planes,
     hand_points,
     keypoints,
     open_pose,
@@ -126,3 +127,33 @@ def test_finger_chain_matches_hand_points():
         for f in range(5):
             got = finger_chain(shape, rot, poses[:, :2], f, poses[:, 5 + 4 * f : 9 + 4 * f])
             np.testing.assert_allclose(got, pts[:, f], atol=1e-9)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_finger_planes_rebuild_every_finger_as_a_planar_chain(side):
+    """Joints from the plane rotations and the cumulative flexion angles equal the model's
+    joints (hand_points), and each plane rotation is a proper rotation."""
+    rng = np.random.default_rng(3)
+    shape = default_hand(70.0, side=side)
+    lim = pose_limits()
+    poses = np.column_stack(
+        [
+            rng.uniform(100, 200, (6, 2)),
+            rng.uniform(-1, 1, (6, 3)),
+            rng.uniform(lim[5:, 0], lim[5:, 1], (6, 20)),
+        ]
+    )
+    planes = finger_planes(shape, poses)
+    pts = hand_points(shape, poses)
+    for n in range(6):
+        for f in range(5):
+            R = planes[n, f]
+            assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
+            assert np.linalg.det(R) == pytest.approx(1.0)
+            a = poses[n, 5 + 4 * f : 9 + 4 * f]
+            ts = np.cumsum([a[0], a[2], a[3]])
+            steps = shape.lengths[f][:, None] * (
+                np.cos(ts)[:, None] * R[:, 0] + np.sin(ts)[:, None] * R[:, 1]
+            )
+            rebuilt = pts[n, f, 0] + np.concatenate([[np.zeros(3)], np.cumsum(steps, axis=0)])
+            assert np.allclose(rebuilt, pts[n, f], atol=1e-9)

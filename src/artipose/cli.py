@@ -15,7 +15,15 @@ Subcommands
     Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
     beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
     ``beam_tree.png`` and, when ``truth.json`` is beside INPUT, ``metrics.json``,
-    ``metrics.csv`` and ``errors.png`` into DIR.
+    ``metrics.csv``, ``errors.png`` and ``report.html`` into DIR.
+``artipose run [INPUT] --out DIR [--beam B] [--hand right|left] [--mask] [--constraints FILE]``
+    The combined system: stage 1, then each finger's phalanx lengths and flexion angles
+    bounded from what the track sees (stage 2). Stage 1's outputs in ``DIR/stage1``;
+    ``refined.json``, ``keypoints.json``, ``keypoints.csv``, ``lengths.png``, ``angles.png``,
+    ``report.html`` and (with truth) ``metrics.json`` in DIR. No INPUT: the bundled sequence.
+``artipose lift KEYPOINTS --skeleton hand|body --out DIR``
+    Stage 2 alone on 2-D keypoints of another detector (MediaPipe, COCO, COCO-WholeBody
+    JSON): bone lengths, joint angles and depth-flip hypotheses with guaranteed bounds.
 
 Every bad input ends with one line ``artipose: error: <message>`` on stderr and exit
 code 2; nothing is written in that case. Progress bars go to stderr, summaries to stdout.
@@ -500,6 +508,130 @@ def _track(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _run(args: argparse.Namespace) -> int:
+    out = _check_out(args.out)
+
+    from .pipeline import run_pipeline
+
+    t0 = time.perf_counter()
+    report = run_pipeline(
+        args.input,
+        out,
+        beam=args.beam,
+        side=args.hand,
+        as_mask=args.mask,
+        constraints=args.constraints,
+        progress=True,
+    )
+    elapsed = time.perf_counter() - t0
+    s = report.summary
+    statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
+    print(
+        f"run {s['input']}: {s['frames']} frames ({statuses}) in {elapsed:.1f} s; stage 1 "
+        f"{s['stage1_seconds_per_frame']:.3g} s, stage 2 {s['stage2_seconds_per_frame']:.3g} s "
+        "per frame"
+    )
+    m = report.metrics
+    if m is not None:
+        for key in ("rough", "refined"):
+            r = m[key]
+            rel = r["mean_keypoint_error_rel"]
+            err = "no estimate" if rel is None else f"keypoint error {rel:.3g} palm lengths"
+            ang = r["mean_joint_angle_error_deg"]
+            ang_s = "" if ang is None else f", joint angle error {ang:.3g} deg"
+            print(f"  {key:<8} {err}{ang_s}, lost {r['lost_frames']} of {r['frames']} frames")
+        ln = m["lengths"]
+        print(
+            f"  lengths  true length in the final bounds for {ln['contained_fraction']:.0%} of "
+            f"15 phalanges; mean width {ln['mean_width_px']:.3g} px of "
+            f"{ln['initial_mean_width_px']:.3g} px initially"
+        )
+    print(f"wrote {', '.join(report.written)} to {out}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------
+# lift
+# ----------------------------------------------------------------------------------------
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
+    return value
+
+
+def _lift(args: argparse.Namespace) -> int:
+    from .keypoints import read_keypoints
+    from .lift import LiftConfig, lift, write_lift
+    from .modelfile import InputError
+    from .skeletons import get_skeleton, load_constraints
+
+    try:
+        skeleton = get_skeleton(args.skeleton)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+    rules = load_constraints(skeleton, args.constraints)  # the constraints first, then the data
+    part = "body" if skeleton.name == "body" else f"{args.hand}_hand"
+    keypoints = read_keypoints(
+        args.keypoints,
+        format=args.format,
+        part=part,
+        person=args.person,
+        min_confidence=args.min_confidence,
+    )
+    try:
+        skeleton.layout_for(keypoints.count)
+    except ValueError as err:
+        raise InputError(f"{keypoints.path}: {err}") from None
+    out = _check_out(args.out)
+    config = LiftConfig(
+        observation_bound=args.noise,
+        max_length=args.max_length,
+        angle_change=args.angle_change,
+        max_boxes=args.max_boxes,
+    )
+    t0 = time.perf_counter()
+    try:
+        result = lift(keypoints, skeleton, rules, config=config, progress=not args.quiet)
+    except ValueError as err:  # no lengths consistent with the constraints at all
+        raise CLIError(f"{keypoints.path}: {err}") from None
+    elapsed = time.perf_counter() - t0
+    written = write_lift(result, out)
+    if not args.quiet:
+        observed = sum(int(np.any(c.observed)) for c in result.chains)
+        print(
+            f"lift {keypoints.path} ({keypoints.format}, {result.layout}): "
+            f"{len(result.frames)} frames, {observed} of {len(result.chains)} chains seen, "
+            f"{elapsed:.1f} s"
+        )
+        for c in result.chains:
+            seen = c.observed & ~c.outliers
+            alive = np.mean([len(h) for h, s in zip(c.hypotheses, seen, strict=True) if s] or [0])
+            bones = ", ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in c.lengths)
+            extra = f", {int(c.outliers.sum())} outlier frame(s)" if c.outliers.any() else ""
+            print(
+                f"  {c.name:<12} lengths {bones} px; {alive:.1f} of {2**c.links} depth "
+                f"patterns per frame{extra}"
+            )
+        print(f"wrote {', '.join(written)} to {out}")
+    return EXIT_OK
+
+
 # ----------------------------------------------------------------------------------------
 # the parser
 # ----------------------------------------------------------------------------------------
@@ -618,6 +750,127 @@ def _parser() -> argparse.ArgumentParser:
         help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
     )
     track.set_defaults(handler=_track)
+
+    run = sub.add_parser(
+        "run",
+        help="stage 1 then stage 2 on a hand sequence (the combined system)",
+        description="Track a hand through a silhouette sequence (stage 1, into DIR/stage1), "
+        "then bound each finger's phalanx lengths and flexion angles from what the track "
+        "sees (stage 2). Writes refined.json, keypoints.json, keypoints.csv, lengths.png, "
+        "angles.png, report.html and, when truth.json is beside INPUT, metrics.json into "
+        "DIR. Without INPUT: the bundled finger-bend sequence.",
+    )
+    run.add_argument(
+        "input",
+        metavar="INPUT",
+        nargs="?",
+        default=None,
+        help="folder of images, an image or a video (default: the bundled sequence)",
+    )
+    run.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    run.add_argument(
+        "--beam",
+        type=_positive_int,
+        default=5,
+        metavar="B",
+        help="hypotheses kept per frame in stage 1 (default 5)",
+    )
+    run.add_argument(
+        "--hand", choices=("right", "left"), default="right", help="which hand (default right)"
+    )
+    run.add_argument(
+        "--mask",
+        action="store_true",
+        help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
+    )
+    run.add_argument(
+        "--constraints",
+        metavar="FILE",
+        default=None,
+        help="hand constraints file (default: the packaged hand.toml)",
+    )
+    run.set_defaults(handler=_run)
+
+    lift = sub.add_parser(
+        "lift",
+        help="3-D bone lengths, joint angles and depth flips from 2-D keypoints",
+        description="Stage 2 alone on the 2-D keypoints of another detector (MediaPipe hand or "
+        "pose landmarks as JSON, COCO or COCO-WholeBody keypoint JSON), under an orthographic "
+        "camera: guaranteed bounds on every bone length (px) and, per frame, on every joint "
+        "angle, and every depth-flip pattern still consistent with the constraints. Writes "
+        "lift.json, lengths.csv, angles.csv, hypotheses.csv, lengths.png and angles.png into "
+        "DIR.",
+    )
+    lift.add_argument("keypoints", metavar="KEYPOINTS", help="the keypoint JSON file")
+    lift.add_argument(
+        "--skeleton", required=True, metavar="NAME", help="hand (21 points) or body (33 or 17)"
+    )
+    lift.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    lift.add_argument(
+        "--format",
+        choices=("auto", "mediapipe", "coco", "coco-wholebody"),
+        default="auto",
+        help="the file's format (default: detected from its content)",
+    )
+    lift.add_argument(
+        "--constraints",
+        metavar="FILE",
+        default=None,
+        help="constraints file (default: the packaged hand.toml or body.toml)",
+    )
+    lift.add_argument(
+        "--noise",
+        type=_positive_float,
+        default=3.0,
+        metavar="PX",
+        help="max error of each keypoint coordinate, px (default 3): the bounds hold if it does",
+    )
+    lift.add_argument(
+        "--min-confidence",
+        type=_finite_float,
+        default=0.0,
+        metavar="C",
+        help="points with a lower confidence (visibility, score) are unobserved (default 0)",
+    )
+    lift.add_argument(
+        "--max-length",
+        type=_positive_float,
+        default=None,
+        metavar="PX",
+        help="upper bound of every bone, px (default: the diagonal of the keypoints' "
+        "bounding box over the sequence)",
+    )
+    lift.add_argument(
+        "--angle-change",
+        type=_positive_float,
+        default=None,
+        metavar="RAD",
+        help="max change of a joint angle per frame, rad, to bound frames without "
+        "observations from their neighbours (default: no assumption on the motion)",
+    )
+    lift.add_argument(
+        "--hand",
+        choices=("right", "left"),
+        default="right",
+        help="COCO-WholeBody: which hand's keypoints; MediaPipe with several hands: the "
+        "handedness label to pick (default right)",
+    )
+    lift.add_argument(
+        "--person",
+        type=_seed,
+        default=0,
+        metavar="N",
+        help="which detection where a frame has several, in file order (default 0)",
+    )
+    lift.add_argument(
+        "--max-boxes",
+        type=_positive_int,
+        default=2000,
+        metavar="B",
+        help="length boxes kept per chain (default 2000; more: slower, usually tighter)",
+    )
+    lift.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    lift.set_defaults(handler=_lift)
     return parser
 
 
@@ -631,8 +884,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_USAGE)
     if getattr(args, "handler", None) is None:
         print(
-            "artipose: error: expected a command: refine, experiment, simulate or track "
-            "(see 'artipose --help')",
+            "artipose: error: expected a command: run, track, refine, lift, experiment or "
+            "simulate (see 'artipose --help')",
             file=sys.stderr,
         )
         return EXIT_USAGE

@@ -63,6 +63,7 @@ __all__ = [
     "finger_segments",
     "palm_plate",
     "finger_chain",
+    "finger_planes",
 ]
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
@@ -398,3 +399,28 @@ def finger_chain(
     out = np.einsum("gij,gkj->gki", rotations, local)
     out[..., :2] += wrists[:, None, :]
     return out
+
+
+def finger_planes(shape: HandShape, poses: ArrayLike) -> NDArray[np.float64]:
+    """(N, 5, 3, 3) camera-frame rotation of each finger's flexion plane (thesis eq. 4.6).
+
+    Column 0 is the direction of the finger's first bone at zero flexion, column 1 the
+    direction it flexes toward (palmar; the thumb's is rolled, see the module notes) and
+    column 2 their cross product. A finger is then the planar chain of
+    :mod:`artipose.chain`: joint ``i`` lies at ``base + Σ_{j<=i} r_j (cos θ*_j c_0 +
+    sin θ*_j c_1)`` with ``θ*`` the cumulative flexion angles ``(flex1, flex2, flex3)``
+    (``(cmc_flex, mcp, ip)`` for the thumb); the abduction turns the plane. For one pose
+    (25,) the result is (5, 3, 3).
+    """
+    p, single = _as_batch(poses)
+    abd = p[:, 5:].reshape(-1, 5, 4)[..., 1]
+    frame = shape.finger_frames[None] @ _rot_z(-abd)  # (N, 5, 3, 3) finger -> hand
+    a, b = frame[..., :, 1], frame[..., :, 2]
+    if shape.side == "left":
+        a = a * np.array([-1.0, 1.0, 1.0])
+        b = b * np.array([-1.0, 1.0, 1.0])
+    rot = palm_rotation(p[:, 2:5])[:, None]  # (N, 1, 3, 3)
+    a = np.einsum("nfij,nfj->nfi", np.broadcast_to(rot, frame.shape), a)
+    b = np.einsum("nfij,nfj->nfi", np.broadcast_to(rot, frame.shape), b)
+    out = np.stack([a, b, np.cross(a, b)], axis=-1)
+    return out[0] if single else out

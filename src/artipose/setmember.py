@@ -58,6 +58,7 @@ from .geometry import (
 from .intervals import propagate
 
 __all__ = [
+    "LineObservation",
     "SetMemberConfig",
     "Region",
     "ChainProblem",
@@ -67,6 +68,53 @@ __all__ = [
     "step",
     "region_contains_point",
 ]
+
+
+# an observed image component: axis 0 (u) or 1 (v), or a unit image direction (2,)
+Component = int | NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LineObservation:
+    """Joints ``joints`` lie within ``bound`` px of the image line ``normal·p + offset = 0``.
+
+    The line observation of eq. 4.9-4.11 where the link's end points are not known:
+    a central axis seen in the image fixes the line the links lie on but not where along
+    it the joints are. ``normal`` (2,) is a unit vector (it is normalised); each joint ``j``
+    of ``joints`` is observed as ``|normal·h_j(x) + offset| <= bound`` (3d chains only).
+    Two consecutive joints on the line also give the link's direction with no reference
+    to where its root is: ``|normal·(h_j - h_{j-1})| <= 2 bound``; ``toward`` (2,), when
+    given, is the image direction along the line that the links point to (from the lower
+    joint to the higher): ``toward·(h_j - h_{j-1}) >= 0``. A line whose normal is an image
+    axis is the observation of that coordinate alone, with its own bound.
+    """
+
+    joints: tuple[int, ...]
+    normal: tuple[float, float]
+    offset: float
+    bound: float
+    toward: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.normal, dtype=float)
+        norm = float(np.hypot(n[0], n[1])) if n.shape == (2,) else 0.0
+        if not np.isfinite(norm) or norm == 0.0:
+            raise ValueError(f"a line needs a non-zero normal (2,), got {self.normal!r}")
+        if not (np.isfinite(self.offset) and self.bound >= 0.0):
+            raise ValueError("a line needs a finite offset and a non-negative bound")
+        joints = tuple(sorted({int(j) for j in np.atleast_1d(self.joints)}))
+        if not joints:
+            raise ValueError("a line needs at least one joint")
+        object.__setattr__(self, "joints", joints)
+        if self.toward is not None:
+            t = np.asarray(self.toward, dtype=float)
+            tn = float(np.hypot(t[0], t[1])) if t.shape == (2,) else 0.0
+            if not np.isfinite(tn) or tn == 0.0:
+                raise ValueError(f"toward must be a non-zero direction (2,), got {self.toward!r}")
+            object.__setattr__(self, "toward", (float(t[0] / tn), float(t[1] / tn)))
+        object.__setattr__(self, "normal", (float(n[0] / norm), float(n[1] / norm)))
+        object.__setattr__(self, "offset", float(self.offset) / norm)
+        object.__setattr__(self, "bound", float(self.bound) / norm)
 
 
 @dataclass(frozen=True)
@@ -85,7 +133,9 @@ class SetMemberConfig:
     samples : int
         Samples per angle axis for a 1-D angle mode (2d chains).
     samples_3d : int
-        Samples per angle axis for the 4-D ``(ω, θ*)`` mode (3d chains).
+        Samples per axis of ``ω`` in the 4-D ``(ω, θ*)`` mode (3d chains).
+    samples_3d_angle : int
+        Samples along ``θ*`` in the 4-D mode (3d chains).
     refine_levels : int
         Hierarchical refinements of the sampling near feasible samples.
     linearise_iterations : int
@@ -115,6 +165,7 @@ class SetMemberConfig:
     compensate: bool = True
     samples: int = 40
     samples_3d: int = 7
+    samples_3d_angle: int = 7
     refine_levels: int = 1
     linearise_iterations: int = 3
     passes: int = 2
@@ -483,19 +534,28 @@ class _ModeSamples:
     grid_index: NDArray[np.intp]  # (N, a) index in the grid (for neighbour margins)
 
 
+def _image_rows(full: NDArray[np.float64], k: Component) -> NDArray[np.float64]:
+    """Rows ``L_k R`` of rotations ``full`` (..., 3, 3): image axis ``k`` or the unit
+    image direction ``k`` (2,) of a line observation -> (..., 3)."""
+    if isinstance(k, int):
+        return full[..., k, :]
+    return k[0] * full[..., 0, :] + k[1] * full[..., 1, :]
+
+
 def _mode_value(
-    model: ChainModel, region: Region, k: int, alpha: NDArray[np.float64]
+    model: ChainModel, region: Region, k: Component, alpha: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """``g_k(α)`` with ``h*_ik = r_i g_k(α)`` (eq. 5.46); alpha (N, a) -> (N,)."""
     if model.space == "2d":
         return np.cos(alpha[:, 0])
     rot = matrix_from_quaternion(region.orientation) @ matrix_from_rotation_vector(alpha[:, :3])
     ts = alpha[:, 3]
-    return rot[:, k, 0] * np.cos(ts) + rot[:, k, 1] * np.sin(ts)
+    row = _image_rows(rot, k)
+    return row[:, 0] * np.cos(ts) + row[:, 1] * np.sin(ts)
 
 
 def _mode_gradient(
-    model: ChainModel, region: Region, k: int, alpha: NDArray[np.float64]
+    model: ChainModel, region: Region, k: Component, alpha: NDArray[np.float64]
 ) -> tuple[float, NDArray[np.float64]]:
     """``g_k`` and ``∂g_k/∂α`` (a,) at one angle point ``alpha`` (a,)."""
     if model.space == "2d":
@@ -506,15 +566,16 @@ def _mode_gradient(
     p = np.array([math.cos(ts), math.sin(ts), 0.0])
     dp = np.array([-math.sin(ts), math.cos(ts), 0.0])
     full = rq @ re
-    g = float(full[k] @ p)
-    d_omega = -(full @ skew(p) @ _right_jacobian(alpha[:3]))[k]
-    return g, np.concatenate([d_omega, [float(full[k] @ dp)]])
+    row = _image_rows(full, k)
+    g = float(row @ p)
+    d_omega = -_image_rows(full @ skew(p) @ _right_jacobian(alpha[:3]), k)
+    return g, np.concatenate([d_omega, [float(row @ dp)]])
 
 
 def _sample_mode(
     model: ChainModel,
     region: Region,
-    k: int,
+    k: Component,
     cT: NDArray[np.float64],
     S: NDArray[np.float64],
     glo: NDArray[np.float64],
@@ -543,14 +604,15 @@ def _sample_mode(
             step_min = max(0.5 * dy / max(abs(ghi[a]), abs(glo[a]), 1e-9), 1e-6)
             npts = int(min(max(config.samples, np.ceil((hi[0] - lo[0]) / step_min) + 1), 4000))
         else:
-            npts = config.samples_3d
+            # ω's three axes, then the in-plane angle θ*_i, on which the band is narrowest
+            npts = np.array([config.samples_3d] * 3 + [config.samples_3d_angle])
         spacing = (hi - lo) / (npts - 1)
         if a == 1:
             alpha = (lo[0] + spacing[0] * np.arange(npts))[:, None]
             d = alpha - cT[:a]
             q = d[:, 0] * d[:, 0] * Saa_inv[0, 0]
         else:
-            axes = [np.linspace(lo[j], hi[j], npts) for j in range(a)]
+            axes = [np.linspace(lo[j], hi[j], npts[j]) for j in range(a)]
             mesh = np.meshgrid(*axes, indexing="ij")
             alpha = np.stack([m.ravel() for m in mesh], axis=-1)  # (N, a)
             d = alpha - cT[:a]
@@ -580,7 +642,7 @@ def _sample_mode(
             count = int(labels[-1])
             grid_index = idx[:, None]
         else:
-            shape_grid = (npts,) * a
+            shape_grid = tuple(int(v) for v in npts)
             mask = feasible.reshape(shape_grid)
             lab, count = ndimage.label(mask, structure=np.ones((3,) * a))
             labels = lab.ravel()[idx]
@@ -683,7 +745,7 @@ def _envelope(
 def _linearisation_point(
     model: ChainModel,
     region: Region,
-    k: int,
+    k: Component,
     cT: NDArray[np.float64],
     S: NDArray[np.float64],
     y: float,
@@ -712,7 +774,7 @@ def _linearisation_point(
 
 
 def _mode_linear(
-    model: ChainModel, region: Region, k: int, eta: NDArray[np.float64], y: float
+    model: ChainModel, region: Region, k: Component, eta: NDArray[np.float64], y: float
 ) -> tuple[NDArray[np.float64], float]:
     """Linearisation of ``h* = r g_k(α)`` at ``eta``: the normal ``m`` (a+1,) and ``h*(eta)``."""
     a = eta.shape[0] - 1
@@ -771,7 +833,7 @@ def _apply_mode_observation(
     st: _Static,
     region: Region,
     link: int,
-    k: int,
+    k: Component,
     y: float,
     dy: float,
     config: SetMemberConfig,
@@ -859,23 +921,50 @@ def _apply_mode_observation(
 
 
 def _observation_items(
-    problem: ChainProblem, points: NDArray[np.float64]
-) -> list[tuple[int, int, float, float]]:
-    """Scalar observations ``(joint, component, y, Δy)`` of the observed image coordinates.
+    problem: ChainProblem,
+    points: NDArray[np.float64],
+    lines: Sequence[LineObservation] = (),
+) -> list[tuple[int, Component, float, float, bool]]:
+    """Scalar observations ``(joint, component, y, Δy, relative)``.
 
-    Joint 0 (the root ``t``) only for a free root: a fixed root is known exactly.
+    ``relative`` False: ``|L_k h_joint(x) - y| <= Δy``; True: the link ending at ``joint``
+    alone, ``|L_k (h_joint - h_{joint-1})(x) - y| <= Δy``. The observed image coordinates
+    (component = axis 0 or 1) come first, then the line observations (component = the
+    line's unit normal): the direction of each link with both ends on a line, then each
+    joint on it (``y = -offset``). Joint 0 (the root ``t``) only for a free root: a fixed
+    root is known exactly.
     """
     model = problem.model
     d = model.image_dim
     pts = np.asarray(points, dtype=float).reshape(model.links + 1, d)
     bound = problem.observation_bound
     first = 0 if model.root == "free" else 1
-    return [
-        (i, k, float(pts[i, k]), bound)
+    items: list[tuple[int, Component, float, float, bool]] = [
+        (i, k, float(pts[i, k]), bound, False)
         for i in range(first, model.links + 1)
         for k in range(d)
         if np.isfinite(pts[i, k])
     ]
+    for line in lines:
+        if model.space != "3d":
+            raise ValueError("line observations need a 3d chain (a 2-D image)")
+        if line.joints[0] < 0 or line.joints[-1] > model.links:
+            raise ValueError(f"line on joints {line.joints}: the chain has joints 0..{model.links}")
+        n = np.asarray(line.normal)
+        on = set(line.joints)
+        axis = [a for a in range(2) if n[a] in (-1.0, 1.0)]
+        comp: Component = axis[0] if axis else n
+        sign = float(n[axis[0]]) if axis else 1.0
+        items += [(j, comp, 0.0, 2.0 * line.bound, True) for j in line.joints if j - 1 in on]
+        if line.toward is not None:
+            # toward·link in [0, 2 R] with R beyond any length: only its sign matters
+            R = 1e6
+            t = np.asarray(line.toward)
+            items += [(j, t, R, R, True) for j in line.joints if j - 1 in on]
+        items += [
+            (j, comp, -sign * line.offset, line.bound, False) for j in line.joints if j >= first
+        ]
+    return items
 
 
 def _initial_joints(problem: ChainProblem, region: Region, points) -> NDArray[np.float64]:
@@ -935,18 +1024,53 @@ def _joint_range(problem, st, region: Region, J, i: int, k: int) -> tuple[float,
     return max(float(lo), plo + llo), min(float(hi), phi + lhi)
 
 
+def _same_item(a: tuple, b: tuple) -> bool:
+    """Whether two observation items are equal (their components may be direction arrays)."""
+    if a[0] != b[0] or a[2:] != b[2:] or isinstance(a[1], int) != isinstance(b[1], int):
+        return False
+    return a[1] == b[1] if isinstance(a[1], int) else bool(np.array_equal(a[1], b[1]))
+
+
+def _projected_joint_range(problem, st, region: Region, J, i: int, k: Component):
+    """Bounds of ``L_k`` of joint ``i``'s image point from the per-axis joint bounds."""
+    if isinstance(k, int):
+        return _joint_range(problem, st, region, J, i, k)
+    lo = hi = 0.0
+    for axis in range(2):
+        a_lo, a_hi = _joint_range(problem, st, region, J, i, axis)
+        c = float(k[axis])
+        if c == 0.0:
+            continue
+        lo += min(c * a_lo, c * a_hi)
+        hi += max(c * a_lo, c * a_hi)
+    return lo, hi
+
+
 def _apply_item(problem, st, region, item, config) -> list[Region]:
-    link, k, y, dy = item
+    link, k, y, dy, relative = item
+    if relative:
+        # the link alone: nothing about its root joint enters
+        zi = st.mode_z[link - 1]
+        now = np.concatenate([region.lower[zi], region.upper[zi]])
+        for done, old in region.applied:
+            if _same_item(done, item) and np.allclose(now, old, rtol=0.0, atol=1e-6):
+                return [region]
+        out = _apply_mode_observation(problem, st, region, link, k, y, dy, config)
+        return [
+            _with(r, applied=r.applied + ((item, np.concatenate([r.lower[zi], r.upper[zi]])),))
+            for r in out
+        ]
     if link > 0:
         zi = st.mode_z[link - 1]
 
         def state(r: Region) -> NDArray[np.float64]:
             # what the fusion depends on: the mode's guides and the root joint's bounds
-            return np.concatenate([r.lower[zi], r.upper[zi], r.joints[link - 1, k]])
+            root = r.joints[link - 1, k] if isinstance(k, int) else r.joints[link - 1].ravel()
+            return np.concatenate([r.lower[zi], r.upper[zi], root])
 
         now = state(region)
         for done, old in region.applied:
-            if done == item and np.allclose(now, old, rtol=0.0, atol=1e-6):
+            if _same_item(done, item) and np.allclose(now, old, rtol=0.0, atol=1e-6):
                 return [region]  # nothing it depends on changed since it was fused
         out = _apply_item_now(problem, st, region, item, config)
         return [_with(r, applied=r.applied + ((item, state(r)),)) for r in out]
@@ -954,7 +1078,14 @@ def _apply_item(problem, st, region, item, config) -> list[Region]:
 
 
 def _apply_item_now(problem, st, region, item, config) -> list[Region]:
-    link, k, y, dy = item
+    link, k, y, dy, _ = item
+    if link == 0 and not isinstance(k, int):
+        # a line through the root: a slab on the root's image position
+        m = np.zeros(st.n)
+        m[problem.layout.t] = k
+        r = _fuse_interval(region, m, y - dy, y + dy, config)
+        r = None if r is None else _tighten_guides(st, r)
+        return [] if r is None else [r]
     if link == 0:
         lay = problem.layout
         m = np.zeros(st.n)
@@ -975,13 +1106,16 @@ def _apply_item_now(problem, st, region, item, config) -> list[Region]:
         J[0, k] = [max(J[0, k, 0], lower[j]), min(J[0, k, 1], upper[j])]
         return [_with(r, joints=J)]
     # the link's image component p = u_i - u_{i-1} lies in [y - dy - U_hi, y + dy - U_lo]
-    u_lo, u_hi = _joint_range(problem, st, region, region.joints, link - 1, k)
+    u_lo, u_hi = _projected_joint_range(problem, st, region, region.joints, link - 1, k)
     if not (np.isfinite(u_lo) and np.isfinite(u_hi)):
         return [region]  # the link's root joint is unbounded: nothing to learn
     if u_lo > u_hi:
         return []
     y_star = y - 0.5 * (u_lo + u_hi)
     dy_star = dy + 0.5 * (u_hi - u_lo)
+    if not isinstance(k, int):
+        # a line: the joint bounds are kept per image axis and are not cut by it
+        return _apply_mode_observation(problem, st, region, link, k, y_star, dy_star, config)
     return _apply_mode_observation(
         problem,
         st,
@@ -1001,15 +1135,17 @@ def update_regions(
     region: Region,
     points: ArrayLike,
     config: SetMemberConfig | None = None,
+    lines: Sequence[LineObservation] = (),
 ) -> list[Region]:
     """``Ω̃ ∩ H̄ ∩ F̄`` for one predicted region: zero, one or several regions.
 
-    ``points`` (n+1, d): the observed image points, NaN where unobserved.
-    An empty list means the observation is inconsistent with the region.
+    ``points`` (n+1, d): the observed image points, NaN where unobserved; ``lines``: line
+    observations of joints (3d chains). An empty list means the observations are
+    inconsistent with the region.
     """
     config = config or SetMemberConfig()
     st = _static(problem)
-    items = _observation_items(problem, np.asarray(points, dtype=float))
+    items = _observation_items(problem, np.asarray(points, dtype=float), lines)
     if region.joints is None:
         region = _with(region, joints=_initial_joints(problem, region, points))
     regions = [region]
@@ -1151,22 +1287,26 @@ def step(
     regions: Sequence[Region],
     points: ArrayLike | None,
     config: SetMemberConfig | None = None,
+    lines: Sequence[LineObservation] = (),
 ) -> list[Region]:
     """One frame for every region: predict, update, and the split and merge rules (sec. 5.6).
 
     ``points`` (n+1, d) with NaN for unobserved points, or None for a frame
-    with no observation at all (the prediction is kept).
+    with no observation at all (the prediction is kept); ``lines``: line observations
+    of joints (3d chains; see :class:`LineObservation`).
     """
     config = config or SetMemberConfig()
     st = _static(problem)
     predicted = [p for p in (predict_region(problem, r, config) for r in regions) if p is not None]
     if not predicted:
         predicted = list(regions)
-    if points is None:
+    if points is None and not lines:
         return predicted
+    if points is None:
+        points = np.full((problem.model.links + 1, problem.model.image_dim), np.nan)
     out: list[Region] = []
     for p in predicted:
-        out.extend(update_regions(problem, p, points, config))
+        out.extend(update_regions(problem, p, points, config, lines))
     if not out:
         # rule 3: nothing consistent with the observation — treat it as an outlier
         return predicted

@@ -24,6 +24,12 @@ sequence goes on), and writes into DIR, every file atomically:
     Only when ``truth.json`` is beside INPUT (:func:`artipose.frames.truth_path`):
     :func:`evaluate_track` for the smoothed path and for the per-frame best hypothesis,
     one CSV row per frame, and the per-frame keypoint error of both paths.
+``report.html``
+    :func:`artipose.report.report_from_track`: one self-contained page (no network) with
+    the overlays frame by frame (a slider), the beam tree, the spread of the beam's palm
+    and finger angles over time and each frame's hypotheses; written last, from the
+    files above (at most :data:`artipose.report.MAX_REPORT_FRAMES` frames of a long
+    input).
 
 Files of these names left in DIR by an earlier run and not written by this one (the
 metrics of a run with truth, the tree of a run that had hypotheses) are removed, so DIR
@@ -74,6 +80,7 @@ _OUTPUTS = (
     "beam_tree.png",
     "overlay.mp4",
     "overlay.png",
+    "report.html",
 )
 
 
@@ -95,13 +102,16 @@ class TrackReport:
     files written (names in DIR, in the order written), the metrics (None without
     ``truth.json``) and a short summary (``frames``, ``statuses`` counts,
     ``seconds_per_frame``, ``candidates_per_frame``, ``hypotheses_per_frame``, ``input``,
-    ``beam``, ``side``, ``truth``)."""
+    ``beam``, ``side``, ``truth``), and the track itself with the frames' read
+    information (for stage 2, :mod:`artipose.pipeline`)."""
 
     out_dir: Path
     frames: int
     written: tuple[str, ...]
     metrics: dict[str, Any] | None
     summary: dict[str, Any] = field(default_factory=dict)
+    track: Track | None = field(default=None, repr=False)
+    info: tuple[FrameInfo, ...] = field(default=(), repr=False)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -598,12 +608,18 @@ def run_track(
     every = max(1, math.ceil(len(track.frames) / _STRIP_TILES))
     strip: list[NDArray[np.uint8]] = []
     labels: list[str] = []
+    from .report import png_bytes, report_from_track, report_stride, write_report
+
+    report_every = report_stride(len(track.frames))
+    report_frames: dict[int, bytes] = {}  # small PNGs, not the frames themselves
 
     def video_frames() -> Iterator[NDArray[np.uint8]]:
         for k, img in _overlays(input_path, as_mask, track, size, truth, progress):
             if k % every == 0:
                 strip.append(img)
                 labels.append(f"{k}: {track.frames[k].status}")
+            if k % report_every == 0:
+                report_frames[k] = png_bytes(img)
             yield img
 
     fps = float(truth.get("fps", 10)) if truth is not None else 10.0
@@ -615,6 +631,11 @@ def run_track(
     for name in _OUTPUTS:  # left by an earlier run into DIR
         if name not in written:
             (out / name).unlink(missing_ok=True)
+    page = report_from_track(
+        out, overlays=report_frames, metrics=metrics, truth=truth, stride=report_every
+    )
+    write_report(out / "report.html", page)
+    written.append("report.html")
 
     statuses: dict[str, int] = {}
     for fr in track.frames:
@@ -630,7 +651,7 @@ def run_track(
         "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
         "truth": None if tpath is None else os.fspath(tpath),
     }
-    return TrackReport(out, len(track.frames), tuple(written), metrics, summary)
+    return TrackReport(out, len(track.frames), tuple(written), metrics, summary, track, tuple(info))
 
 
 # ----------------------------------------------------------------------------- evaluation

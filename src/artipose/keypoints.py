@@ -1,0 +1,455 @@
+"""Reading 2-D keypoints that another detector produced: MediaPipe JSON, COCO, COCO-WholeBody.
+
+Every reader returns a :class:`Keypoints`: image points ``(T, K, 2)`` in px (``u`` to
+the right, ``v`` down, as in the image), NaN where a point is not observed, a confidence
+``(T, K)`` and the frame number of each row ``(T,)``, strictly increasing. Frames that
+the file skips (a gap in the numbers, a frame with no detection) have no row: the lifting
+predicts through them. A point with a NaN or null coordinate, or with a confidence below
+``min_confidence``, becomes NaN (unobserved).
+
+Formats
+-------
+``mediapipe``
+    A JSON object ``{"image_width": W, "image_height": H, "frames": [...]}`` or a bare list
+    of frames. A frame is an object ``{"frame": N, "landmarks": [...]}`` (``frame``
+    optional: the position in the list) whose landmarks are objects
+    ``{"x": .., "y": .., "z": .., "visibility": ..}`` or lists ``[x, y, z, visibility]``.
+    With ``image_width``/``image_height`` (top level or per frame) ``x`` and ``y`` are
+    MediaPipe's normalised coordinates and are multiplied by them; without, they are px.
+    ``z`` is ignored (MediaPipe's depth is relative and unbounded). The confidence is
+    ``visibility``, else ``presence``, else ``score``, else 1. The landmark list may also
+    be under ``landmark``, ``pose_landmarks``, ``hand_landmarks`` or
+    ``multi_hand_landmarks``, and may be wrapped as ``{"landmark": [...]}`` (a
+    ``NormalizedLandmarkList`` passed through ``MessageToDict``). A list of several
+    landmark lists (several hands or people) is resolved by ``part`` against the
+    frame's ``handedness`` / ``multi_handedness`` labels when both are given, else by
+    ``person`` (an index).
+``coco``
+    The COCO keypoint format: ``{"images": [...], "annotations": [...]}`` with
+    ``annotations[i].keypoints = [x1, y1, v1, x2, ...]`` in px and ``image_id``. Frames are
+    the images in the order of ``images`` (or of their ``frame_id`` when every image has
+    one), numbered from 0 (or by ``frame_id``); an image with no annotation is a missing
+    frame. ``v = 0`` (not labelled) is unobserved; otherwise the confidence is ``v`` (or
+    the detector's score in the third place). A bare list of annotations (the COCO
+    results format) is read too: frames are the integer ``image_id`` values. Several
+    annotations on one image: the ``person``-th in file order.
+``coco-wholebody``
+    COCO with ``lefthand_kpts`` / ``righthand_kpts`` (21 points each) beside the 17 body
+    ``keypoints``, or a flat ``keypoints`` of 133 points (body 17, feet 6, face 68, left
+    hand 21, right hand 21). ``part`` picks the body or one hand; a hand marked
+    ``lefthand_valid: false`` / ``righthand_valid: false`` is unobserved.
+
+Every problem with the file is an :class:`~artipose.modelfile.InputError` whose message
+is one line, ``PATH: what is wrong``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .modelfile import InputError
+
+__all__ = ["FORMATS", "PARTS", "Keypoints", "read_keypoints", "detect_format"]
+
+#: The accepted file formats (``auto`` detects one of the others).
+FORMATS = ("auto", "mediapipe", "coco", "coco-wholebody")
+#: What to read from a file holding several parts.
+PARTS = ("body", "left_hand", "right_hand")
+
+_LANDMARK_KEYS = (
+    "landmarks",
+    "landmark",
+    "pose_landmarks",
+    "hand_landmarks",
+    "multi_hand_landmarks",
+)
+_HANDEDNESS_KEYS = ("handedness", "multi_handedness")
+_WHOLEBODY_SLICES = {
+    "body": slice(0, 17),
+    "left_hand": slice(91, 112),
+    "right_hand": slice(112, 133),
+}
+
+
+@dataclass(frozen=True)
+class Keypoints:
+    """2-D keypoints of one detected object over a sequence.
+
+    Attributes
+    ----------
+    path : str
+        The file they were read from (for messages).
+    format : str
+        ``"mediapipe"``, ``"coco"`` or ``"coco-wholebody"``.
+    points : (T, K, 2) float array
+        Image points ``(u, v)`` in px; NaN where unobserved.
+    confidence : (T, K) float array
+        The detector's confidence of each point (NaN where the point was missing).
+    frames : (T,) int array
+        Frame number of each row, strictly increasing (gaps: frames without a detection).
+    """
+
+    path: str
+    format: str
+    points: NDArray[np.float64]
+    confidence: NDArray[np.float64]
+    frames: NDArray[np.int64]
+
+    @property
+    def count(self) -> int:
+        """Keypoints per frame ``K``."""
+        return int(self.points.shape[1])
+
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def _load_json(path: str) -> Any:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, expected a JSON file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not JSON (not UTF-8 text)") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror or err})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InputError(
+            f"{path}: not JSON (line {err.lineno} column {err.colno}: {err.msg})"
+        ) from None
+
+
+def _number(value: Any) -> float:
+    """A coordinate or confidence: a finite or NaN float; None and non-numbers are NaN."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return math.nan
+    return float(value)
+
+
+def detect_format(data: Any) -> str:
+    """The format of parsed JSON ``data``: ``mediapipe``, ``coco`` or ``coco-wholebody``."""
+    anns: Any = None
+    if isinstance(data, dict) and "annotations" in data:
+        anns = data["annotations"]
+    elif isinstance(data, list) and data and isinstance(data[0], dict) and "image_id" in data[0]:
+        anns = data
+    if anns is None:
+        return "mediapipe"
+    if isinstance(anns, list):
+        for a in anns:
+            if isinstance(a, dict) and (
+                "lefthand_kpts" in a
+                or "righthand_kpts" in a
+                or (isinstance(a.get("keypoints"), list) and len(a["keypoints"]) == 133 * 3)
+            ):
+                return "coco-wholebody"
+    return "coco"
+
+
+def _stack(
+    path: str, fmt: str, rows: list[tuple[int, list[tuple[float, float, float]]]], min_conf: float
+) -> Keypoints:
+    """Rows ``(frame, [(u, v, confidence), ...])`` to a :class:`Keypoints`."""
+    if not rows:
+        raise InputError(f"{path}: no frame with keypoints")
+    rows = sorted(rows, key=lambda r: r[0])
+    frames = np.array([f for f, _ in rows], dtype=np.int64)
+    dup = np.flatnonzero(np.diff(frames) == 0)
+    if dup.size:
+        raise InputError(f"{path}: frame {int(frames[dup[0]])} appears twice")
+    counts = {len(p) for _, p in rows}
+    if len(counts) > 1:
+        first = len(rows[0][1])
+        bad = next(f for f, p in rows if len(p) != first)
+        raise InputError(
+            f"{path}: frame {bad} has a different number of keypoints than frame "
+            f"{rows[0][0]} ({first}); every frame needs the same"
+        )
+    arr = np.array([p for _, p in rows], dtype=float).reshape(len(rows), -1, 3)
+    pts = arr[..., :2].copy()
+    conf = arr[..., 2].copy()
+    # a NaN confidence is unknown: kept unless a threshold is asked for
+    low = (conf < min_conf) | (np.isnan(conf) & (min_conf > 0))
+    bad = ~np.all(np.isfinite(pts), axis=-1) | low
+    pts[bad] = np.nan
+    return Keypoints(path, fmt, pts, conf, frames)
+
+
+# ------------------------------------------------------------------------------ MediaPipe
+
+
+def _landmark(path: str, where: str, item: Any, size: tuple[float, float] | None):
+    if isinstance(item, dict):
+        x, y = _number(item.get("x")), _number(item.get("y"))
+        conf = 1.0
+        for key in ("visibility", "presence", "score"):
+            if key in item:
+                conf = _number(item[key])
+                break
+    elif isinstance(item, list) and len(item) >= 2:
+        x, y = _number(item[0]), _number(item[1])
+        conf = _number(item[3]) if len(item) >= 4 else 1.0
+    else:
+        raise InputError(f"{path}: {where}: a landmark must be an object with x and y or a list")
+    if size is not None:
+        x, y = x * size[0], y * size[1]
+    return x, y, conf
+
+
+def _is_landmark_list(value: Any) -> bool:
+    """One detection: ``[{x, y, ..}, ..]``, ``[[x, y, ..], ..]`` or ``{"landmark": [..]}``."""
+    if isinstance(value, dict) and isinstance(value.get("landmark"), list):
+        return True
+    if not isinstance(value, list):
+        return False
+    if not value:
+        return True
+    first = value[0]
+    if isinstance(first, dict):
+        return "x" in first or "y" in first
+    return isinstance(first, list) and all(
+        v is None or isinstance(v, int | float) and not isinstance(v, bool) for v in first
+    )
+
+
+def _unwrap(value: Any) -> Any:
+    return value["landmark"] if isinstance(value, dict) and "landmark" in value else value
+
+
+def _handedness_label(item: Any) -> str | None:
+    """``"left"``/``"right"`` from a MediaPipe handedness entry (several shapes exist)."""
+    node = item
+    for _ in range(3):
+        if isinstance(node, dict):
+            for key in ("label", "category_name", "categoryName", "displayName"):
+                if isinstance(node.get(key), str):
+                    return node[key].strip().lower()
+            node = node.get("classification") or node.get("categories")
+        elif isinstance(node, list) and node:
+            node = node[0]
+        else:
+            return None
+    return None
+
+
+def _pick_detection(
+    path: str, where: str, frame: dict, value: list, part: str, person: int
+) -> list | None:
+    """One landmark list out of several detections (by handedness label, else by index)."""
+    if part in ("left_hand", "right_hand"):
+        for key in _HANDEDNESS_KEYS:
+            labels = frame.get(key)
+            if isinstance(labels, list) and len(labels) == len(value):
+                want = part.split("_")[0]
+                for det, lab in zip(value, labels, strict=True):
+                    if _handedness_label(lab) == want:
+                        return _unwrap(det)
+                return None
+    if person >= len(value):
+        return None
+    return _unwrap(value[person])
+
+
+def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: float) -> Keypoints:
+    top_size = None
+    if isinstance(data, dict):
+        top_size = _image_size(path, "the file", data)
+        frames = data.get("frames")
+        if not isinstance(frames, list):
+            raise InputError(
+                f"{path}: expected MediaPipe JSON: an object with a 'frames' list, or a list "
+                "of frames (or COCO: 'annotations')"
+            )
+    elif isinstance(data, list):
+        frames = data
+    else:
+        raise InputError(f"{path}: expected MediaPipe JSON: a list of frames")
+    rows = []
+    px_scale_unknown = top_size is None
+    for pos, frame in enumerate(frames):
+        where = f"frame {pos}"
+        if isinstance(frame, list):  # a bare landmark list per frame
+            frame = {"landmarks": frame}
+        if not isinstance(frame, dict):
+            raise InputError(f"{path}: {where}: expected an object with 'landmarks'")
+        number = frame.get("frame", pos)
+        if isinstance(number, bool) or not isinstance(number, int) or number < 0:
+            raise InputError(f"{path}: {where}: 'frame' must be a non-negative integer")
+        where = f"frame {number}"
+        size = _image_size(path, where, frame) or top_size
+        px_scale_unknown &= size is None
+        key = next((k for k in _LANDMARK_KEYS if k in frame), None)
+        if key is None:
+            raise InputError(
+                f"{path}: {where}: no landmarks (expected one of {', '.join(_LANDMARK_KEYS)})"
+            )
+        value = frame[key]
+        if value is None or value == []:
+            continue  # nothing detected in this frame
+        if _is_landmark_list(value):
+            marks = _unwrap(value)
+        elif isinstance(value, list) and all(_is_landmark_list(v) for v in value):
+            marks = _pick_detection(path, where, frame, value, part, person)
+            if marks is None:
+                continue
+        else:
+            raise InputError(f"{path}: {where}: '{key}' is not a list of landmarks")
+        rows.append((number, [_landmark(path, where, m, size) for m in marks]))
+    kp = _stack(path, "mediapipe", rows, min_conf)
+    if px_scale_unknown:
+        finite = kp.points[np.isfinite(kp.points)]
+        if finite.size >= 6 and np.all((finite >= -0.5) & (finite <= 1.5)):
+            raise InputError(
+                f"{path}: the coordinates look normalised (all within [0, 1]) but the file "
+                "has no image_width and image_height to turn them into px"
+            )
+    return kp
+
+
+def _image_size(path: str, where: str, obj: dict) -> tuple[float, float] | None:
+    w, h = obj.get("image_width"), obj.get("image_height")
+    if w is None and h is None:
+        return None
+    ok = all(isinstance(v, int | float) and not isinstance(v, bool) and v > 0 for v in (w, h))
+    if not ok:
+        raise InputError(f"{path}: {where}: image_width and image_height must be positive numbers")
+    return float(w), float(h)
+
+
+# ------------------------------------------------------------------------------ COCO
+
+
+def _triples(path: str, where: str, values: Any, key: str) -> list[tuple[float, float, float]]:
+    if not isinstance(values, list) or len(values) % 3:
+        raise InputError(f"{path}: {where}: '{key}' must be a list of x, y, v triples")
+    out = []
+    for k in range(0, len(values), 3):
+        x, y, v = (_number(values[k + j]) for j in range(3))
+        if v == 0:  # COCO: not labelled (x = y = 0)
+            x = y = math.nan
+        out.append((x, y, v))
+    return out
+
+
+def _annotation_points(
+    path: str, where: str, ann: dict, fmt: str, part: str
+) -> list[tuple[float, float, float]]:
+    if fmt == "coco":
+        return _triples(path, where, ann.get("keypoints"), "keypoints")
+    flat = ann.get("keypoints")
+    if part == "body":
+        pts = _triples(path, where, flat, "keypoints")
+        return pts[:17] if len(pts) == 133 else pts
+    side = part.split("_")[0]
+    key = f"{side}hand_kpts"
+    if key in ann:
+        pts = _triples(path, where, ann[key], key)
+        if ann.get(f"{side}hand_valid") is False:
+            pts = [(math.nan, math.nan, 0.0)] * len(pts)
+        return pts
+    pts = _triples(path, where, flat, "keypoints")
+    if len(pts) != 133:
+        raise InputError(
+            f"{path}: {where}: no '{key}' and 'keypoints' has {len(pts)} points, not the 133 "
+            "of COCO-WholeBody"
+        )
+    return pts[_WHOLEBODY_SLICES[part]]
+
+
+def _read_coco(
+    path: str, data: Any, fmt: str, part: str, person: int, min_conf: float
+) -> Keypoints:
+    if isinstance(data, dict):
+        anns, images = data.get("annotations"), data.get("images")
+    else:
+        anns, images = data, None
+    if not isinstance(anns, list):
+        raise InputError(f"{path}: 'annotations' must be a list")
+    if fmt == "coco" and part != "body":
+        raise InputError(
+            f"{path}: a COCO keypoint file holds the 17 body points only; hands need "
+            "COCO-WholeBody (lefthand_kpts / righthand_kpts)"
+        )
+    by_image: dict[Any, list[dict]] = {}
+    for k, ann in enumerate(anns):
+        if not isinstance(ann, dict) or "image_id" not in ann:
+            raise InputError(f"{path}: annotation {k}: expected an object with 'image_id'")
+        by_image.setdefault(ann["image_id"], []).append(ann)
+    if images is not None:
+        if not isinstance(images, list) or not all(
+            isinstance(im, dict) and "id" in im for im in images
+        ):
+            raise InputError(f"{path}: 'images' must be a list of objects with 'id'")
+        ids = [im["id"] for im in images]
+        if all(isinstance(im.get("frame_id"), int) for im in images):
+            numbers = [int(im["frame_id"]) for im in images]
+        else:
+            numbers = list(range(len(images)))
+        order = list(zip(numbers, ids, strict=True))
+    else:
+        if not all(isinstance(i, int) and not isinstance(i, bool) for i in by_image):
+            raise InputError(
+                f"{path}: without 'images' the image_id values must be integers (frame numbers)"
+            )
+        order = sorted((int(i), i) for i in by_image)
+    rows = []
+    for number, image_id in order:
+        found = by_image.get(image_id, [])
+        if person >= len(found):
+            continue
+        where = f"image {image_id!r}"
+        rows.append((number, _annotation_points(path, where, found[person], fmt, part)))
+    return _stack(path, fmt, rows, min_conf)
+
+
+# ------------------------------------------------------------------------------ entry point
+
+
+def read_keypoints(
+    path: str | os.PathLike[str],
+    *,
+    format: str = "auto",
+    part: str = "body",
+    person: int = 0,
+    min_confidence: float = 0.0,
+) -> Keypoints:
+    """Read a keypoint file (see the module docstring for the formats).
+
+    Parameters
+    ----------
+    path : path of a JSON file.
+    format : one of :data:`FORMATS`; ``auto`` looks at the content.
+    part : one of :data:`PARTS`: what to take from a COCO-WholeBody file, and which hand
+        to pick by its handedness label from a MediaPipe file with several hands.
+    person : which detection to take where a frame has several (0: the first).
+    min_confidence : points with a lower confidence become unobserved (NaN).
+
+    Raises
+    ------
+    InputError
+        One line, ``PATH: what is wrong``.
+    """
+    where = os.fspath(path)
+    if format not in FORMATS:
+        raise ValueError(f"unknown format {format!r}; known: {', '.join(FORMATS)}")
+    if part not in PARTS:
+        raise ValueError(f"unknown part {part!r}; known: {', '.join(PARTS)}")
+    if isinstance(person, bool) or not isinstance(person, int) or person < 0:
+        raise ValueError(f"person must be a non-negative integer, got {person!r}")
+    data = _load_json(where)
+    fmt = detect_format(data) if format == "auto" else format
+    if fmt == "mediapipe":
+        return _read_mediapipe(where, data, part, person, float(min_confidence))
+    return _read_coco(where, data, fmt, part, person, float(min_confidence))

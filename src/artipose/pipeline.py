@@ -1,0 +1,716 @@
+"""The combined system (thesis ch. 6): stage 1 (:mod:`artipose.rough`) into the hand's
+stage 2 (:mod:`artipose.handrefine`) on one sequence — the ``artipose run`` job.
+
+Data flow: frames -> silhouettes -> features -> beam of rough poses and the smoothed
+best path (stage 1, written to ``DIR/stage1``) -> per finger, the observations that the
+path's correspondences fix (base joint, matched protrusion end, axis line) -> guaranteed
+bounds on the phalanx lengths and flexion angles -> the refined pose (stage 1's angles
+clipped to their bounds, lengths at the middle of their final bounds) -> keypoints in
+2-D and 3-D with a depth range -> files in ``DIR``:
+
+* ``refined.json``: per finger the initial and final length bounds (px), per frame the
+  bounds of the three flexion angles (rad) and the lengths, the number of regions (the
+  depth-flip hypotheses of stage 2) and which joint the silhouette fixed;
+* ``keypoints.json`` / ``keypoints.csv``: per frame the 21 keypoints (MediaPipe order)
+  of the refined model in 2-D (px) and 3-D (camera frame, px; depth relative to the
+  wrist) with each finger joint's sampled depth range;
+* ``lengths.png``, ``angles.png``: the bounds over time (and the truth when known);
+* ``metrics.json`` when ``truth.json`` is beside INPUT: ``rough`` (stage 1's smoothed
+  path) and ``refined`` errors with the same keys, and ``lengths`` (containment of the
+  true phalanx lengths in the final bounds, widths against the initial widths).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .hand import ANGLE_NAMES, FINGERS, KEYPOINT_NAMES, HandShape, keypoints, palm_rotation
+from .handrefine import (
+    ANGLE_INDEX,
+    HandRefineConfig,
+    HandRefinement,
+    contains_truth,
+    refine_hand,
+)
+from .rough import Track
+
+__all__ = ["PipelineReport", "default_sequence", "run_pipeline", "evaluate_refinement"]
+
+PHALANX_NAMES = (
+    ("metacarpal", "proximal", "distal"),
+    *((("proximal", "middle", "distal"),) * 4),
+)
+FLEXION_NAMES = tuple(tuple(ANGLE_NAMES[4 * f + a] for a in ANGLE_INDEX) for f in range(5))
+
+
+def default_sequence() -> Path:
+    """The bundled sequence ``artipose run`` uses without INPUT: the simulated
+    ``finger-bend`` scenario (seed 0, 40 frames of 320x240 silhouettes and truth.json)."""
+    return Path(str(resources.files("artipose") / "data" / "sequences" / "finger-bend"))
+
+
+@dataclass(frozen=True)
+class PipelineReport:
+    """The result of :func:`run_pipeline`: the output folder, the files written (relative
+    to it), the metrics (None without truth), timings and the stage-2 result."""
+
+    out_dir: Path
+    written: tuple[str, ...]
+    metrics: dict[str, Any] | None
+    summary: dict[str, Any] = field(default_factory=dict)
+    refinement: HandRefinement | None = field(default=None, repr=False)
+
+
+# ----------------------------------------------------------------------------- evaluation
+def _refined_poses(track: Track, ref: HandRefinement) -> list[NDArray[np.float64] | None]:
+    out: list[NDArray[np.float64] | None] = []
+    for k, fr in enumerate(track.frames):
+        j = track.best[k]
+        if not fr.hypotheses or not 0 <= j < len(fr.hypotheses):
+            out.append(None)
+            continue
+        out.append(ref.refined_pose(k, fr.hypotheses[j].pose))
+    return out
+
+
+def _pose_errors(
+    shape: HandShape,
+    poses: Sequence[NDArray[np.float64] | None],
+    truth: Mapping[str, Any],
+    lost_threshold: float,
+) -> dict[str, Any]:
+    """The keys of stage 1's ``metrics.json`` for a list of poses (None: no estimate)."""
+    palm = float(truth["palm_length"])
+    frames = truth["frames"]
+    px, ang, palm_err, lost = [], [], [], []
+    for k in range(min(len(poses), len(frames))):
+        pose = poses[k]
+        if pose is None:
+            lost.append(k)
+            continue
+        tp = np.asarray(frames[k]["pose"], float)
+        kp = keypoints(shape, pose)[:, :2]
+        e = float(np.linalg.norm(kp - np.asarray(frames[k]["keypoints_2d"], float), axis=1).mean())
+        px.append(e)
+        ang.append(math.degrees(float(np.abs(pose[5:] - tp[5:]).mean())))
+        R = palm_rotation(pose[2:5]).T @ palm_rotation(tp[2:5])
+        palm_err.append(math.degrees(math.acos(float(np.clip((np.trace(R) - 1) / 2, -1, 1)))))
+        if e / palm > lost_threshold:
+            lost.append(k)
+
+    def mean(v: list[float]) -> float | None:
+        return float(np.mean(v)) if v else None
+
+    return {
+        "mean_keypoint_error_px": mean(px),
+        "mean_keypoint_error_rel": None if not px else float(np.mean(px)) / palm,
+        "mean_joint_angle_error_deg": mean(ang),
+        "mean_flexion_error_deg": None,
+        "palm_orientation_error_deg": mean(palm_err),
+        "lost_frames": len(lost),
+        "frames": min(len(poses), len(frames)),
+        "estimated_frames": len(px),
+    }
+
+
+def _flexion_error(poses: Sequence[NDArray[np.float64] | None], truth: Mapping[str, Any]):
+    idx = np.array([5 + 4 * f + a for f in range(5) for a in ANGLE_INDEX])
+    errs = [
+        np.abs(p[idx] - np.asarray(fr["pose"], float)[idx])
+        for p, fr in zip(poses, truth["frames"], strict=False)
+        if p is not None
+    ]
+    return math.degrees(float(np.mean(errs))) if errs else None
+
+
+def evaluate_refinement(
+    track: Track, ref: HandRefinement, truth: Mapping[str, Any]
+) -> dict[str, Any]:
+    """``metrics.json`` of a run against the truth of :func:`artipose.handsim.load_truth`.
+
+    ``rough`` and ``refined`` hold the same keys (stage 1's, plus
+    ``mean_flexion_error_deg`` over the 15 flexion angles that stage 2 bounds); the
+    refined keypoints use the refined lengths. ``lengths``: per phalanx whether its final
+    bound holds the true length, ``contained_fraction``, ``mean_width_px`` against
+    ``initial_mean_width_px`` and their ``width_ratio``. ``state_containment``: per
+    finger the fraction of frames with regions whose regions hold the finger's whole
+    true state (base point, plane rotation, angles, lengths).
+    """
+    from .track import LOST_THRESHOLD, _best_pose
+
+    true_lengths = np.asarray(truth["lengths"], float)
+    rough = [_best_pose(track, k, "smoothed") for k in range(len(track.frames))]
+    refined = _refined_poses(track, ref)
+    m_rough = _pose_errors(track.shape, rough, truth, LOST_THRESHOLD)
+    m_rough["mean_flexion_error_deg"] = _flexion_error(rough, truth)
+    m_ref = _pose_errors(ref.refined_shape(), refined, truth, LOST_THRESHOLD)
+    m_ref["mean_flexion_error_deg"] = _flexion_error(refined, truth)
+
+    final = ref.final_lengths()
+    init = ref.initial_lengths
+    inside = (final[..., 0] <= true_lengths + 1e-9) & (true_lengths <= final[..., 1] + 1e-9)
+    width = final[..., 1] - final[..., 0]
+    init_width = init[..., 1] - init[..., 0]
+    true_shape = _true_shape(track.shape, truth)
+    poses = [np.asarray(fr["pose"], float) for fr in truth["frames"]]
+    state = {}
+    for f, ft in enumerate(ref.fingers):
+        held = [
+            contains_truth(ft, k, true_shape, poses[k], f)
+            for k in range(min(len(poses), len(ft.regions)))
+        ]
+        known = [h for h in held if h is not None]
+        state[FINGERS[f]] = float(np.mean(known)) if known else None
+    return {
+        "scenario": truth.get("scenario"),
+        "seed": truth.get("seed"),
+        "frames": len(track.frames),
+        "rough": m_rough,
+        "refined": m_ref,
+        "lengths": {
+            "contained": {
+                FINGERS[f]: {PHALANX_NAMES[f][j]: bool(inside[f, j]) for j in range(3)}
+                for f in range(5)
+            },
+            "contained_fraction": float(inside.mean()),
+            "mean_width_px": float(width.mean()),
+            "initial_mean_width_px": float(init_width.mean()),
+            "width_ratio": float(width.mean() / init_width.mean()),
+            "true_px": true_lengths,
+            "final_px": final,
+        },
+        "state_containment": state,
+    }
+
+
+def _true_shape(shape: HandShape, truth: Mapping[str, Any]) -> HandShape:
+    """Stage 1's hand with the truth's palm length, phalanx lengths and radii."""
+    from dataclasses import replace
+
+    scaled = shape.scaled(float(truth["palm_length"]) / shape.palm_length)
+    return replace(
+        scaled,
+        lengths=np.asarray(truth["lengths"], float),
+        radii=np.asarray(truth["radii"], float),
+    )
+
+
+# ----------------------------------------------------------------------------- outputs
+def _depth_ranges(ref: HandRefinement, k: int, samples: int = 128) -> NDArray[np.float64]:
+    """(5, 3, 2) depth range of each finger's three outer joints relative to its base
+    (px, + away from the camera), sampled over the guide box of each region at frame
+    ``k`` (with its corners in the angles); NaN without regions. Sampled, not bounded."""
+    from .geometry import matrix_from_quaternion, matrix_from_rotation_vector
+
+    out = np.full((5, 3, 2), np.nan)
+    rng = np.random.default_rng(k)
+    for f, ft in enumerate(ref.fingers):
+        regs = ft.regions[k]
+        if not regs:
+            continue
+        lay = ft.problem.layout
+        n = lay.size
+        depths = []
+        for r in regs:
+            lo, hi = r.lower[:n], r.upper[:n]
+            X = rng.uniform(lo, hi, (samples, n))
+            X[0] = r.center.clip(lo, hi)
+            rot = matrix_from_quaternion(r.orientation) @ matrix_from_rotation_vector(
+                X[:, lay.omega]
+            )
+            ts = np.cumsum(X[:, lay.theta], axis=1)
+            rr = X[:, lay.r]
+            z = rr * (rot[:, 2, 0, None] * np.cos(ts) + rot[:, 2, 1, None] * np.sin(ts))
+            depths.append(np.cumsum(z, axis=1))
+        d = np.concatenate(depths)
+        out[f, :, 0], out[f, :, 1] = d.min(axis=0), d.max(axis=0)
+    return out
+
+
+def _refined_json(track: Track, ref: HandRefinement, truth: Mapping[str, Any] | None):
+    fingers = []
+    final = ref.final_lengths()
+    for f, ft in enumerate(ref.fingers):
+        lo, hi = ft.bounds()
+        counts = ft.counts()
+        frames = []
+        for k in range(len(ft.regions)):
+            o = ft.observations[k]
+            entry: dict[str, Any] = {"frame": k, "regions": int(counts[k])}
+            if counts[k]:
+                entry["angles"] = {FLEXION_NAMES[f][j]: [lo[k, j], hi[k, j]] for j in range(3)}
+                entry["lengths"] = {
+                    PHALANX_NAMES[f][j]: [lo[k, 3 + j], hi[k, 3 + j]] for j in range(3)
+                }
+            entry["observed"] = (
+                None if o is None else {"matched_joint": o.joint, "lines": len(o.lines) - 2}
+            )
+            frames.append(entry)
+        fingers.append(
+            {
+                "finger": FINGERS[f],
+                "phalanges": list(PHALANX_NAMES[f]),
+                "angles": list(FLEXION_NAMES[f]),
+                "initial_lengths_px": ref.initial_lengths[f],
+                "final_lengths_px": final[f],
+                "true_lengths_px": None if truth is None else np.asarray(truth["lengths"])[f],
+                "max_regions": int(counts.max()) if len(counts) else 0,
+                "frames": frames,
+            }
+        )
+    return {
+        "units": {"lengths": "px", "angles": "rad"},
+        "palm_length_px": ref.shape.palm_length,
+        "fingers": fingers,
+    }
+
+
+def _keypoints_json(track: Track, ref: HandRefinement, refined) -> tuple[dict, str]:
+    shape = ref.refined_shape()
+    rows = []
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["frame", "keypoint", "u", "v", "depth", "depth_min", "depth_max"])
+    for k, pose in enumerate(refined):
+        if pose is None:
+            rows.append({"frame": k, "keypoints": None})
+            continue
+        kp = keypoints(shape, pose)
+        kp[:, 2] -= kp[0, 2]
+        rng = _depth_ranges(ref, k)
+        base_depth = kp[1::4, 2]  # thumb CMC, index MCP, ...
+        dmin = np.full(21, np.nan)
+        dmax = np.full(21, np.nan)
+        for f in range(5):
+            for j in range(3):
+                i = 2 + 4 * f + j
+                dmin[i] = base_depth[f] + rng[f, j, 0]
+                dmax[i] = base_depth[f] + rng[f, j, 1]
+        rows.append(
+            {
+                "frame": k,
+                "keypoints": [
+                    {
+                        "name": KEYPOINT_NAMES[i],
+                        "uv": kp[i, :2],
+                        "xyz": kp[i],
+                        "depth_range": [dmin[i], dmax[i]],
+                    }
+                    for i in range(21)
+                ],
+            }
+        )
+        for i in range(21):
+            w.writerow(
+                [k, KEYPOINT_NAMES[i]]
+                + [f"{v:.3f}" if np.isfinite(v) else "" for v in (*kp[i], dmin[i], dmax[i])]
+            )
+    doc = {
+        "frame": "camera (x right, y down, z away from the camera), px; depth relative to the "
+        "wrist; depth_range sampled over stage 2's regions (finger joints only)",
+        "keypoint_names": list(KEYPOINT_NAMES),
+        "frames": rows,
+    }
+    return doc, buf.getvalue()
+
+
+def _plot(path: Path, ref: HandRefinement, truth, which: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .output import atomic_path
+
+    fig, axes = plt.subplots(5, 3, figsize=(11, 11), sharex=True, constrained_layout=True)
+    T = len(ref.fingers[0].regions)
+    t = np.arange(T)
+    true_lengths = None if truth is None else np.asarray(truth["lengths"], float)
+    true_poses = None if truth is None else np.array([fr["pose"] for fr in truth["frames"]])
+    for f, ft in enumerate(ref.fingers):
+        lo, hi = ft.bounds()
+        for j in range(3):
+            ax = axes[f, j]
+            col = 3 + j if which == "lengths" else j
+            scale = 1.0 if which == "lengths" else 180.0 / math.pi
+            ax.fill_between(t, lo[:, col] * scale, hi[:, col] * scale, alpha=0.3, step="mid")
+            if which == "lengths":
+                ax.axhline(ref.initial_lengths[f, j, 0], color="0.6", lw=0.8, ls=":")
+                ax.axhline(ref.initial_lengths[f, j, 1], color="0.6", lw=0.8, ls=":")
+                if true_lengths is not None:
+                    ax.axhline(true_lengths[f, j], color="k", lw=1.0)
+                ax.set_title(f"{FINGERS[f]} {PHALANX_NAMES[f][j]} (px)", fontsize=9)
+            else:
+                if true_poses is not None:
+                    n = min(T, len(true_poses))
+                    ax.plot(t[:n], np.degrees(true_poses[:n, 5 + 4 * f + ANGLE_INDEX[j]]), "k")
+                ax.set_title(f"{FLEXION_NAMES[f][j]} (deg)", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("frame")
+    fig.suptitle(
+        f"stage 2: {'phalanx lengths' if which == 'lengths' else 'flexion angles'} — bounds "
+        f"(band){', truth (black)' if truth is not None else ''}"
+    )
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+
+
+def _report(
+    out: Path, track: Track, ref: HandRefinement, truth, metrics, refined, title: str
+) -> None:
+    """``DIR/report.html``: stage 1's page (overlays, beam, beam tree) with stage 2's
+    bounds of every phalanx length and flexion angle (one band per region), its regions
+    per finger in each frame's table, and the stage-2 figures."""
+    from dataclasses import replace
+
+    from .report import RangeSeries, report_from_track, write_report
+
+    base = report_from_track(out / "stage1", truth=truth, title=title)
+    T = len(track.frames)
+    frames = np.arange(T)
+    true_poses = None if truth is None else np.array([fr["pose"] for fr in truth["frames"]])
+    true_lengths = None if truth is None else np.asarray(truth["lengths"], float)
+    series = []
+    for f, ft in enumerate(ref.fingers):
+        lay = ft.problem.layout
+        R = max(1, int(ft.counts().max()))
+        for j in range(3):
+            for kind in ("length", "angle"):
+                idx = (lay.r if kind == "length" else lay.theta).start + j
+                lo = np.full((T, R), np.nan)
+                hi = np.full((T, R), np.nan)
+                for k, regs in enumerate(ft.regions):
+                    for r, reg in enumerate(regs[:R]):
+                        lo[k, r], hi[k, r] = reg.lower[idx], reg.upper[idx]
+                if kind == "length":
+                    truth_line = None
+                    if true_lengths is not None:
+                        truth_line = np.full(T, true_lengths[f, j])
+                    series.append(
+                        RangeSeries(
+                            f"{FINGERS[f]} {PHALANX_NAMES[f][j]}",
+                            frames,
+                            lo,
+                            hi,
+                            truth=truth_line,
+                            unit="px",
+                            group="stage 2: phalanx lengths (px)",
+                        )
+                    )
+                    continue
+                a = 5 + 4 * f + ANGLE_INDEX[j]
+                est = np.array([np.nan if p is None else p[a] for p in refined])
+                truth_line = None
+                if true_poses is not None:
+                    truth_line = np.full(T, np.nan)
+                    n = min(T, len(true_poses))
+                    truth_line[:n] = true_poses[:n, a]
+                series.append(
+                    RangeSeries(
+                        FLEXION_NAMES[f][j],
+                        frames,
+                        np.degrees(lo),
+                        np.degrees(hi),
+                        truth=None if truth_line is None else np.degrees(truth_line),
+                        estimate=np.degrees(est),
+                        unit="deg",
+                        group="stage 2: flexion angles (deg)",
+                    )
+                )
+    shown = [fr.index for fr in base.frames]
+    rows = []
+    for i, k in enumerate(shown):
+        extra = []
+        for f, ft in enumerate(ref.fingers):
+            o = ft.observations[k] if k < len(ft.observations) else None
+            extra.append(
+                {
+                    "rank": f"stage 2: {FINGERS[f]}",
+                    "regions": len(ft.regions[k]) if k < len(ft.regions) else 0,
+                    "matched joint": None if o is None else (o.joint or None),
+                    "axis lines": None if o is None else len(o.lines) - 2,
+                }
+            )
+        old = list(base.hypotheses[i]) if base.hypotheses else []
+        rows.append(old + extra)
+    summary = dict(base.summary)
+    if metrics is not None:
+        ln = metrics["lengths"]
+        summary["stage 2: true lengths in bounds"] = f"{ln['contained_fraction']:.0%} of 15"
+        summary["stage 2: mean length width (px)"] = (
+            f"{ln['mean_width_px']:.3g} of {ln['initial_mean_width_px']:.3g} initially"
+        )
+        for key in ("rough", "refined"):
+            summary[f"{key}: joint angle error (deg)"] = metrics[key]["mean_joint_angle_error_deg"]
+    figures = dict(base.figures)
+    figures["Stage 2: phalanx lengths"] = out / "lengths.png"
+    figures["Stage 2: flexion angles"] = out / "angles.png"
+    report = replace(
+        base,
+        ranges=[*series, *base.ranges],
+        hypotheses=rows,
+        summary=summary,
+        figures=figures,
+        notes=(base.notes + " " if base.notes else "")
+        + "Stage 2 bounds: one band per region (depth-flip hypotheses); the estimate is "
+        "stage 1's angle clipped to its bound.",
+    )
+    write_report(out / "report.html", report)
+
+
+# ----------------------------------------------------------------------------- the job
+def run_pipeline(
+    input_path: str | os.PathLike[str] | None,
+    out_dir: str | os.PathLike[str],
+    *,
+    beam: int = 5,
+    side: str = "right",
+    as_mask: bool = False,
+    constraints: str | os.PathLike[str] | None = None,
+    config: HandRefineConfig | None = None,
+    progress: bool = True,
+) -> PipelineReport:
+    """Stage 1 then stage 2 on INPUT (None: :func:`default_sequence`); results in DIR.
+
+    ``constraints``: a hand constraints file (default: the packaged one, see
+    :func:`artipose.skeletons.finger_rules`); a bad file raises
+    :class:`artipose.modelfile.InputError` before any frame is read. The stage-1 outputs
+    go to ``DIR/stage1`` (see :func:`artipose.track.run_track`).
+    """
+    from .frames import truth_path
+    from .handsim import load_truth
+    from .modelfile import InputError
+    from .output import atomic_path, write_json
+    from .track import run_track
+
+    if input_path is None:
+        input_path = default_sequence()
+        as_mask = True
+    rules = _load_rules(constraints)
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    stage1 = run_track(
+        input_path, out / "stage1", beam=beam, side=side, as_mask=as_mask, progress=progress
+    )
+    t1 = time.perf_counter()
+    track = stage1.track
+    if track is None or track.shape is None:
+        raise InputError(
+            f"{os.fspath(input_path)}: stage 1 never found the open palm it starts from, so "
+            "there is nothing for stage 2 to refine (stage 1's results are in "
+            f"{out / 'stage1'})"
+        )
+    ref = refine_hand(track, rules, config, progress=progress)
+    t2 = time.perf_counter()
+    tpath = truth_path(input_path)
+    truth = load_truth(tpath) if tpath is not None else None
+
+    written = [f"stage1/{name}" for name in stage1.written]
+    write_json(out / "refined.json", _refined_json(track, ref, truth))
+    written.append("refined.json")
+    refined = _refined_poses(track, ref)
+    doc, table = _keypoints_json(track, ref, refined)
+    write_json(out / "keypoints.json", doc)
+    with atomic_path(out / "keypoints.csv") as tmp:
+        tmp.write_text(table)
+    written += ["keypoints.json", "keypoints.csv"]
+    for which in ("lengths", "angles"):
+        _plot(out / f"{which}.png", ref, truth, which)
+        written.append(f"{which}.png")
+    metrics = None
+    if truth is not None:
+        metrics = evaluate_refinement(track, ref, truth)
+        metrics["input"] = os.fspath(input_path)
+        write_json(out / "metrics.json", metrics)
+        written.append("metrics.json")
+    elif (out / "metrics.json").exists():
+        (out / "metrics.json").unlink()
+    _report(out, track, ref, truth, metrics, refined, Path(os.fspath(input_path)).name)
+    written.append("report.html")
+    n = max(1, len(track.frames))
+    summary = {
+        "input": os.fspath(input_path),
+        "frames": len(track.frames),
+        "stage1_seconds_per_frame": (t1 - t0) / n,
+        "stage2_seconds_per_frame": (t2 - t1) / n,
+        "statuses": stage1.summary.get("statuses", {}),
+    }
+    return PipelineReport(out, tuple(written), metrics, summary, ref)
+
+
+def _load_rules(path: str | os.PathLike[str] | None) -> dict[str, list[str]]:
+    """Per-finger rules from a hand constraints file (the packaged one by default), each
+    checked against the finger chain's parameters: InputError (one line, naming the file)
+    for a file that cannot be read or a rule that does not parse."""
+    from .chain import ChainModel
+    from .constraints import parse_rules
+    from .modelfile import InputError
+    from .skeletons import finger_rules
+
+    rules = finger_rules(path)
+    names = ChainModel(3, "3d", "free").layout(False).names
+    where = "the packaged hand constraints" if path is None else os.fspath(path)
+    for finger, texts in rules.items():
+        if finger not in FINGERS:
+            raise InputError(f"{where}: unknown finger {finger!r}; known: {', '.join(FINGERS)}")
+        try:
+            parse_rules(list(texts), names)
+        except ValueError as err:
+            raise InputError(f"{where}: finger {finger}: {err}") from None
+    return rules
+
+
+# ----------------------------------------------------------------------------- evaluation
+def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
+    from .handsim import make_hand_sequence, truth_json
+    from .rough import RoughTracker, TrackConfig
+
+    name, seed, beam = job
+    seq = make_hand_sequence(name, seed)
+    tracker = RoughTracker(TrackConfig(beam=beam))
+    for mask in seq.masks:
+        tracker.step(mask)
+    track = tracker.result()
+    t0 = time.perf_counter()
+    ref = refine_hand(track, _load_rules(None))
+    seconds = (time.perf_counter() - t0) / max(1, len(seq.masks))
+    m = evaluate_refinement(track, ref, truth_json(seq))
+    m["stage2_seconds_per_frame"] = seconds
+    return m
+
+
+def evaluate_scenarios(
+    scenarios: Sequence[str],
+    seeds: Sequence[int],
+    beam: int = 5,
+    jobs: int = 1,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """The run's ``metrics.json`` on every simulated (scenario, seed), simulated in
+    memory; ``jobs`` worker processes."""
+    from tqdm import tqdm
+
+    work = [(n, s, beam) for n in scenarios for s in seeds]
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs) as pool:
+            it = pool.map(_evaluate_one, work)
+            return list(tqdm(it, total=len(work), desc="evaluate", disable=not progress))
+    return [_evaluate_one(w) for w in tqdm(work, desc="evaluate", disable=not progress)]
+
+
+def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The issue's criteria over runs: containment of the true lengths over every
+    phalanx of every run, the mean final width against the initial, and per scenario
+    whether the refined joint-angle error is below the rough one (means over seeds)."""
+    inside = [
+        v for m in rows for fingers in m["lengths"]["contained"].values() for v in fingers.values()
+    ]
+    width = float(np.mean([m["lengths"]["mean_width_px"] for m in rows]))
+    init = float(np.mean([m["lengths"]["initial_mean_width_px"] for m in rows]))
+    per = {}
+    for name in sorted({m["scenario"] for m in rows}):
+        sel = [m for m in rows if m["scenario"] == name]
+
+        def mean(key: str, which: str, sel=sel) -> float:
+            vals = [m[which][key] for m in sel if m[which][key] is not None]
+            return float(np.mean(vals)) if vals else float("nan")
+
+        per[name] = {
+            "rough_angle_error_deg": mean("mean_joint_angle_error_deg", "rough"),
+            "refined_angle_error_deg": mean("mean_joint_angle_error_deg", "refined"),
+            "rough_flexion_error_deg": mean("mean_flexion_error_deg", "rough"),
+            "refined_flexion_error_deg": mean("mean_flexion_error_deg", "refined"),
+        }
+        per[name]["refined_lower"] = (
+            per[name]["refined_angle_error_deg"] < per[name]["rough_angle_error_deg"]
+        )
+    return {
+        "runs": len(rows),
+        "length_containment": float(np.mean(inside)) if inside else None,
+        "mean_width_px": width,
+        "initial_mean_width_px": init,
+        "width_ratio": width / init if init else None,
+        "scenarios": per,
+        "stage2_seconds_per_frame": float(
+            np.mean([m.get("stage2_seconds_per_frame", np.nan) for m in rows])
+        ),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m artipose.pipeline``: the combined system's criteria over scenarios and
+    seeds (simulated in memory)."""
+    import argparse
+    import sys
+
+    from .handsim import SCENARIOS
+
+    parser = argparse.ArgumentParser(
+        prog="python -m artipose.pipeline",
+        description="Run stage 1 and stage 2 on the simulated scenarios and print the "
+        "combined system's criteria per run and over all runs.",
+    )
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(10)))
+    parser.add_argument("--beam", type=int, default=5)
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--json", help="also write the per-run metrics and the summary here")
+    args = parser.parse_args(argv)
+    rows = evaluate_scenarios(args.scenarios, args.seeds, args.beam, args.jobs)
+    print(
+        f"{'scenario':17s} {'seed':>4s} {'contained':>9s} {'width':>6s} {'init':>6s} "
+        f"{'angle rough':>11s} {'refined':>8s} {'s/frame (2)':>11s}"
+    )
+    for m in rows:
+        ln = m["lengths"]
+        ra, fa = (
+            m["rough"]["mean_joint_angle_error_deg"],
+            m["refined"]["mean_joint_angle_error_deg"],
+        )
+        print(
+            f"{m['scenario']:17s} {m['seed']:4d} {ln['contained_fraction']:9.2f} "
+            f"{ln['mean_width_px']:6.2f} {ln['initial_mean_width_px']:6.2f} "
+            f"{(ra if ra is not None else float('nan')):11.2f} "
+            f"{(fa if fa is not None else float('nan')):8.2f} "
+            f"{m['stage2_seconds_per_frame']:11.3f}"
+        )
+    summary = summarise(rows)
+    print(
+        f"over {summary['runs']} runs: true length inside the final bounds for "
+        f"{summary['length_containment']:.1%} of phalanges; mean width "
+        f"{summary['mean_width_px']:.2f} px of {summary['initial_mean_width_px']:.2f} px "
+        f"initially (ratio {summary['width_ratio']:.2f})"
+    )
+    for name, s in summary["scenarios"].items():
+        print(
+            f"  {name:17s} joint angle error rough {s['rough_angle_error_deg']:.2f} deg, "
+            f"refined {s['refined_angle_error_deg']:.2f} deg "
+            f"({'lower' if s['refined_lower'] else 'not lower'})"
+        )
+    if args.json:
+        from .output import write_json
+
+        write_json(args.json, {"runs": rows, "summary": summary})
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -1,0 +1,146 @@
+"""The hand's stage 2 (artipose.handrefine): observations from silhouettes, and bounds that
+hold the truth.
+
+Ground truth is the simulated hand (artipose.handsim): its true joints check the
+observation model on rendered, noisy silhouettes, and a stage 1 that knows the true
+poses checks that the refinement keeps every finger's true state in its regions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from artipose.hand import default_hand, finger_planes, hand_points
+from artipose.handrefine import (
+    HandRefineConfig,
+    contains_truth,
+    finger_observations,
+    finger_truth,
+    refine_hand,
+)
+from artipose.handsim import SCENARIOS, make_hand_sequence
+from artipose.rough import FrameResult, Hypothesis, Track
+from artipose.silhouette import extract_features
+
+
+def _assignment(features, tips: np.ndarray, palm: float) -> list[int]:
+    """Each finger's protrusion: the one whose end is nearest its true tip (within 0.3 P)."""
+    out = []
+    for tip in tips:
+        d = [float(np.hypot(*(p.tip - tip))) for p in features.protrusions]
+        j = int(np.argmin(d)) if d else -1
+        out.append(j if j >= 0 and d[j] < 0.3 * palm else -1)
+    return out
+
+
+def _known_track(seq, frames: range) -> Track:
+    """A stage-1 track whose chosen hypothesis is the true pose, on the default hand."""
+    shape = default_hand(seq.shape.palm_length)
+    results = []
+    for k in frames:
+        feat = extract_features(seq.masks[k])
+        tips = hand_points(seq.shape, seq.poses[k])[:, 3, :2]
+        hyp = Hypothesis(
+            seq.poses[k],
+            1.0,
+            None if k == frames.start else 0,
+            {},
+            tuple(_assignment(feat, tips, shape.palm_length)),
+        )
+        results.append(FrameResult(k, "ok", (hyp,), 0, 0.0, "", feat))
+    return Track(tuple(results), shape, (0,) * len(results))
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_open_hand_observations_hold_the_true_joints(scenario, seed):
+    """At the open palm that every sequence starts with, each finger's protrusion end lies
+    within the tip bound of the finger's true tip and both ends of the distal phalanx
+    within the line bound of the protrusion's axis line; the base joints are exact."""
+    seq = make_hand_sequence(scenario, seed, frames=1)
+    config = HandRefineConfig()
+    pose = seq.poses[0]
+    feat = extract_features(seq.masks[0])
+    joints = hand_points(seq.shape, pose)[:, :, :2]
+    palm = seq.shape.palm_length
+    assign = _assignment(feat, joints[:, 3], palm)
+    fr = FrameResult(0, "ok", (), 0, 0.0, "", feat)
+    obs = finger_observations(seq.shape, pose, fr, assign, config)
+    matched = 0
+    for f, o in enumerate(obs):
+        base = np.array([-o.lines[0].offset, -o.lines[1].offset])
+        assert np.allclose(base, joints[f, 0])
+        if not o.joint:
+            continue
+        matched += 1
+        assert o.joint == 3
+        err = np.abs(o.points[3] - joints[f, 3]).max()
+        assert err <= config.tip_bound * palm, (f, err / palm)
+        for line in o.lines[2:]:
+            n = np.asarray(line.normal)
+            for j in line.joints:
+                assert abs(n @ joints[f, j] + line.offset) <= line.bound, (f, j)
+    assert matched >= 4  # the open hand shows at least four separate fingers
+
+
+@pytest.mark.parametrize("scenario", ["finger-bend", "sudden-occlusion"])
+def test_refinement_keeps_the_truth_when_stage_one_is_right(scenario):
+    """With the true poses as stage 1's choice (on the default hand, as stage 1 has it),
+    every finger's true state — base point, plane rotation, angles and the true, not the
+    default, lengths — stays in its regions in every frame, and the final length bounds
+    hold the true lengths."""
+    seq = make_hand_sequence(scenario, 0, frames=14)
+    track = _known_track(seq, range(seq.frames))
+    ref = refine_hand(track)
+    for f, ft in enumerate(ref.fingers):
+        held = [contains_truth(ft, k, seq.shape, seq.poses[k], f) for k in range(seq.frames)]
+        assert all(held), (f, held)
+    final = ref.final_lengths()
+    true = seq.shape.lengths
+    assert np.all((final[..., 0] <= true) & (true <= final[..., 1]))
+    # the initial interval is stage 1's default hand ± 25 %
+    assert np.allclose(ref.initial_lengths[..., 0], 0.75 * track.shape.lengths)
+
+
+def test_refined_pose_moves_angles_only_into_their_bounds():
+    """The refined pose differs from stage 1's only in the flexion angles, each now inside
+    its bound, and never farther from a truth that lies within the bound."""
+    seq = make_hand_sequence("finger-bend", 1, frames=6)
+    track = _known_track(seq, range(seq.frames))
+    ref = refine_hand(track)
+    rng = np.random.default_rng(0)
+    for k in range(seq.frames):
+        rough = seq.poses[k] + rng.uniform(-0.6, 0.6, 25) * (np.arange(25) >= 5)
+        refined = ref.refined_pose(k, rough)
+        changed = np.flatnonzero(refined != rough)
+        flex = {5 + 4 * f + a for f in range(5) for a in (0, 2, 3)}
+        assert set(changed) <= flex
+        for f, ft in enumerate(ref.fingers):
+            lo, hi = ft.bounds()
+            truth = finger_truth(seq.shape.lengths, seq.poses[k], f)[0]
+            for j, a in enumerate((0, 2, 3)):
+                i = 5 + 4 * f + a
+                assert lo[k, j] - 1e-12 <= refined[i] <= hi[k, j] + 1e-12
+                if lo[k, j] <= truth[j] <= hi[k, j]:
+                    assert abs(refined[i] - truth[j]) <= abs(rough[i] - truth[j]) + 1e-12
+
+
+def test_finger_truth_and_planes_agree_with_the_model():
+    """finger_truth's angles and lengths rebuild the model's joints through finger_planes."""
+    seq = make_hand_sequence("random", 2, frames=3)
+    for k in range(3):
+        pts = hand_points(seq.shape, seq.poses[k])
+        R = finger_planes(seq.shape, seq.poses[k])
+        for f in range(5):
+            x = finger_truth(seq.shape.lengths, seq.poses[k], f)[0]
+            ts = np.cumsum(x[:3])
+            steps = x[3:, None] * (
+                np.cos(ts)[:, None] * R[f, :, 0] + np.sin(ts)[:, None] * R[f, :, 1]
+            )
+            assert np.allclose(pts[f, 0] + np.cumsum(steps, axis=0), pts[f, 1:], atol=1e-9)
+
+
+def test_refine_hand_needs_an_initialised_track():
+    with pytest.raises(ValueError, match="never initialised"):
+        refine_hand(Track((), None, ()))

@@ -1,0 +1,136 @@
+"""The combined system end to end: ``artipose run`` (artipose.pipeline, artipose.cli) on a
+short simulated sequence, its outputs against the truth beside it, and bad inputs."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from artipose.cli import main
+from artipose.hand import KEYPOINT_NAMES
+from artipose.handsim import load_truth, make_hand_sequence, write_sequence
+from artipose.pipeline import default_sequence, run_pipeline
+
+FRAMES = 8
+
+
+def run(*argv: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["run", *argv])
+    return code, out.getvalue(), err.getvalue()
+
+
+def error_line(err: str) -> str:
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("artipose: error: "), err
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("seq") / "finger-bend"
+    write_sequence(make_hand_sequence("finger-bend", 3, frames=FRAMES), folder, progress=False)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def result(sequence, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    code, stdout, err = run(str(sequence), "--out", str(out), "--mask")
+    assert code == 0, err
+    return out, stdout
+
+
+def test_run_writes_both_stages(result):
+    out, stdout = result
+    for name in ("refined.json", "keypoints.json", "keypoints.csv", "lengths.png", "angles.png"):
+        assert (out / name).stat().st_size > 0, name
+    for name in ("poses.json", "overlay.mp4", "beam_tree.png", "metrics.json"):
+        assert (out / "stage1" / name).exists(), name
+    assert "rough" in stdout and "refined" in stdout and "lengths" in stdout
+    assert not [p for p in out.rglob(".*") if p.is_file()]  # no temporary file left
+
+
+def test_refined_json_bounds_are_ordered_and_inside_the_initial_ones(result):
+    out, _ = result
+    doc = json.loads((out / "refined.json").read_text())
+    assert [f["finger"] for f in doc["fingers"]] == ["thumb", "index", "middle", "ring", "little"]
+    for f in doc["fingers"]:
+        init = np.asarray(f["initial_lengths_px"])
+        final = np.asarray(f["final_lengths_px"])
+        assert np.all(final[:, 0] <= final[:, 1])
+        assert np.all(final[:, 0] >= init[:, 0] - 1e-9) and np.all(final[:, 1] <= init[:, 1] + 1e-9)
+        assert len(f["frames"]) == FRAMES
+        for fr in f["frames"]:
+            if fr["regions"]:
+                for lo, hi in fr["angles"].values():
+                    assert lo <= hi
+
+
+def test_metrics_compare_rough_and_refined_against_the_truth(result, sequence):
+    out, _ = result
+    m = json.loads((out / "metrics.json").read_text())
+    truth = load_truth(sequence / "truth.json")
+    keys = {"mean_keypoint_error_rel", "mean_joint_angle_error_deg", "lost_frames"}
+    assert keys <= set(m["rough"]) and keys <= set(m["refined"])
+    true = np.asarray(truth["lengths"])
+    final = np.asarray(m["lengths"]["final_px"])
+    inside = (final[..., 0] <= true) & (true <= final[..., 1])
+    assert m["lengths"]["contained_fraction"] == pytest.approx(inside.mean())
+    assert np.allclose(m["lengths"]["true_px"], true)
+    # clipping stage 1's angles into bounds that hold the truth never moves them away
+    assert m["refined"]["mean_flexion_error_deg"] <= m["rough"]["mean_flexion_error_deg"] + 1e-9
+
+
+def test_keypoints_csv_has_every_frame_and_keypoint(result):
+    out, _ = result
+    with (out / "keypoints.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == FRAMES * 21
+    assert [r["keypoint"] for r in rows[:21]] == list(KEYPOINT_NAMES)
+    doc = json.loads((out / "keypoints.json").read_text())
+    kp = doc["frames"][0]["keypoints"]
+    assert kp[0]["xyz"][2] == pytest.approx(0.0)  # depth relative to the wrist
+    for p in kp[2:5]:  # thumb joints beyond its base: a depth range around the model's depth
+        lo, hi = p["depth_range"]
+        assert lo <= hi
+
+
+def test_default_sequence_is_bundled():
+    folder = default_sequence()
+    assert (folder / "truth.json").is_file()
+    assert len(sorted(folder.glob("*.png"))) == len(load_truth(folder / "truth.json")["frames"])
+
+
+def test_run_library_call_matches_the_command(sequence, result, tmp_path):
+    out, _ = result
+    rep = run_pipeline(sequence, tmp_path, as_mask=True, progress=False)
+    m = json.loads((out / "metrics.json").read_text())
+    assert rep.metrics["lengths"]["contained_fraction"] == m["lengths"]["contained_fraction"]
+    assert rep.metrics["refined"]["mean_joint_angle_error_deg"] == pytest.approx(
+        m["refined"]["mean_joint_angle_error_deg"]
+    )
+
+
+def test_missing_input_is_one_line_error(tmp_path):
+    code, _, err = run(str(tmp_path / "nothing"), "--out", str(tmp_path / "o"))
+    assert code == 2
+    assert "nothing" in error_line(err)
+
+
+def test_bad_constraints_file_is_refused_before_tracking(sequence, tmp_path):
+    bad = tmp_path / "hand.toml"
+    bad.write_text("[finger.index]\nrules = ['theta9 <= 1']\n")
+    code, _, err = run(str(sequence), "--out", str(tmp_path / "o"), "--constraints", str(bad))
+    assert code == 2
+    line = error_line(err)
+    assert "hand.toml" in line
+    assert not (tmp_path / "o" / "stage1").exists()
