@@ -668,3 +668,34 @@ def test_full_estimator_100k_frames():
                 held = any(region_contains_point(problem, reg, truth[t]) for reg in regions)
                 assert held, f"truth lost at frame {frame + t}"
         frame += piece
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=SEEDS,
+    a=st.integers(2, 4),
+    npts=st.integers(2, 5),
+    keep=st.floats(0.05, 1.0),
+)
+def test_envelopes_of_all_rows_equal_each_rows_envelope(seed, a, npts, keep):
+    """The n-D envelope computed for every row at once gives exactly the numbers of
+    ``_envelope`` row by row, on random subsets of a grid (holes, borders, isolated
+    samples, constant rows)."""
+    from artipose import setmember as sm
+
+    rng = np.random.default_rng(seed)
+    grid = np.stack(np.unravel_index(np.arange(npts**a), (npts,) * a), axis=-1)
+    mask = rng.random(len(grid)) < keep
+    assume(mask.any())
+    gi = grid[mask]
+    v = rng.normal(size=(6, len(gi)))
+    v[0] = v[0, 0]
+    n = len(gi)
+    samples = sm._ModeSamples(
+        np.zeros((n, a)), np.zeros(n), np.zeros(n), np.ones(n, int), 1, np.ones(a), gi
+    )
+    sel = np.ones(n, dtype=bool)
+    lo, hi = sm._envelopes(v, samples, sel)
+    ref = [sm._envelope(r, samples, sel) for r in v]
+    assert np.array_equal(lo, [r[0] for r in ref])
+    assert np.array_equal(hi, [r[1] for r in ref])

@@ -687,11 +687,49 @@ def _envelope_1d(v: NDArray[np.float64], idx: NDArray[np.intp]):
 
 
 def _envelopes(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]):
-    """:func:`_envelope` for every row of ``values`` (m, N_sel): ``(lower (m,), upper (m,))``."""
+    """:func:`_envelope` for every row of ``values`` (m, N_sel): ``(lower (m,), upper (m,))``.
+
+    The grid neighbourhoods are found once for all rows (the same numbers as calling
+    :func:`_envelope` row by row)."""
     if s.grid_index.shape[1] == 1:
         return _envelope_1d(values, s.grid_index[sel, 0])
-    out = [_envelope(v, s, sel) for v in values]
-    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    return _envelope_rows(np.atleast_2d(values), s.grid_index[sel])
+
+
+def _envelope_rows(v: NDArray[np.float64], gi: NDArray[np.intp]):
+    """The n-D case of :func:`_envelope` for the rows of ``v`` (m, n); ``gi`` (n, a)."""
+    m, n = v.shape
+    a = gi.shape[1]
+    slack = np.zeros((m, n))
+    border = np.zeros(n, dtype=bool)
+    if n > 1:
+        for ax in range(a):
+            others = [gi[:, j] for j in range(a) if j != ax]
+            order = np.lexsort([gi[:, ax], *others])
+            g = gi[order]
+            same_line = np.ones(n - 1, dtype=bool)
+            for j in range(a):
+                if j != ax:
+                    same_line &= g[1:, j] == g[:-1, j]
+            adjacent = same_line & (g[1:, ax] - g[:-1, ax] == 1)
+            d = np.where(adjacent, np.abs(np.diff(v[:, order], axis=1)), 0.0)
+            local = np.zeros((m, n))
+            local[:, :-1] = np.maximum(local[:, :-1], d)
+            local[:, 1:] = np.maximum(local[:, 1:], d)
+            has_next = np.zeros(n, dtype=bool)
+            has_prev = np.zeros(n, dtype=bool)
+            has_next[:-1] = adjacent
+            has_prev[1:] = adjacent
+            back = np.empty(n, dtype=np.intp)
+            back[order] = np.arange(n)
+            slack = np.maximum(slack, local[:, back])
+            border |= ~(has_next & has_prev)[back]
+    isolated = slack == 0.0
+    some = np.any(isolated, axis=1) & np.any(~isolated, axis=1)
+    fill = np.max(slack, axis=1, keepdims=True)
+    slack = np.where(isolated & some[:, None], fill, slack)  # no neighbour: the largest slope
+    slack = np.where(border, slack, 0.5 * slack)
+    return np.min(v - slack, axis=1), np.max(v + slack, axis=1)
 
 
 def _envelope(
