@@ -44,3 +44,25 @@ def test_bench_rejects_bad_arguments(argv, capsys):
         bench.main([*argv, "--no-pin"])
     assert err.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_bench_run_section_times_both_stages(tmp_path, capsys):
+    """``--only run``: one row per scenario with stage 1, stage 2 and their sum per frame."""
+    path = tmp_path / "run.json"
+    code = bench.main(["--only", "run", "--track-frames", "2", "--json", str(path), "--no-pin"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "stage 1 + stage 2" in out and "<= 0.3 s" in out
+    rows = json.loads(path.read_text())["run"]
+    assert [r["scenario"] for r in rows] == [
+        "wrist-rotation",
+        "finger-bend",
+        "sudden-occlusion",
+        "random",
+    ]
+    for r in rows:
+        assert r["frames"] == 2
+        assert r["seconds_per_frame"] == pytest.approx(
+            r["stage1_seconds_per_frame"] + r["stage2_seconds_per_frame"]
+        )
+        assert r["stage1_seconds_per_frame"] > 0 and r["stage2_seconds_per_frame"] > 0

@@ -24,6 +24,12 @@ wall time per frame, the candidates scored per frame and the frame statuses. One
 tracker step on the first frame warms up first. ``--only track ekf-beam1`` runs both
 stages.
 
+The combined system (``--only run``, not run by default): ``artipose run``'s two stages
+(:class:`artipose.rough.RoughTracker`, then :func:`artipose.handrefine.refine_hand` with
+the packaged hand constraints) on the same scenarios and frames at beam 5; it prints
+seconds per frame of stage 1, of stage 2 and of both (file writing and figures are not
+timed).
+
 Run as a script (``python -m artipose.bench``), the BLAS/OpenMP thread pools are limited to
 one thread (``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=MKL_NUM_THREADS=1``) before NumPy is
 imported, and the process is pinned to one CPU where the OS allows it; the output says
@@ -344,6 +350,74 @@ def _track_table(results: list[TrackBenchResult]) -> str:
     return "\n".join(lines)
 
 
+# ----------------------------------------------------------------------------- both stages
+
+RUN_SECTION = "run"  # the --only name of the combined system's section
+
+
+@dataclass(frozen=True)
+class RunBenchResult:
+    """Timing of ``artipose run``'s two stages on one scenario (wall times, s)."""
+
+    scenario: str
+    frames: int
+    stage1: float
+    stage2: float
+
+    def to_json(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "frames": self.frames,
+            "stage1_seconds_per_frame": self.stage1 / self.frames,
+            "stage2_seconds_per_frame": self.stage2 / self.frames,
+            "seconds_per_frame": (self.stage1 + self.stage2) / self.frames,
+        }
+
+
+def run_pipeline_benchmarks(
+    frames: int | None = TRACK_FRAMES, scenarios: Sequence[str] | None = None, beam: int = 5
+) -> list[RunBenchResult]:
+    """Time stage 1 and stage 2 of ``artipose run`` on each scenario (seed 0, 320 x 240,
+    the first ``frames`` frames; None: the scenario's own length), simulated in memory."""
+    from .handrefine import refine_hand
+    from .handsim import DEFAULT_FRAMES, SCENARIOS, make_hand_sequence
+    from .rough import RoughTracker, TrackConfig
+    from .skeletons import finger_rules
+
+    names = list(SCENARIOS) if scenarios is None else list(scenarios)
+    rules = finger_rules()
+    seqs = {
+        n: make_hand_sequence(n, TRACK_SEED, frames=DEFAULT_FRAMES[n] if frames is None else frames)
+        for n in names
+    }
+    warm = RoughTracker(TrackConfig(beam=1))  # warm-up: not timed
+    warm.step(seqs[names[0]].masks[0])
+    refine_hand(warm.result(), rules)
+    results = []
+    for name in names:
+        tracker = RoughTracker(TrackConfig(beam=beam))
+        t0 = time.perf_counter()
+        for mask in seqs[name].masks:
+            tracker.step(mask)
+        track = tracker.result()
+        t1 = time.perf_counter()
+        refine_hand(track, rules)
+        t2 = time.perf_counter()
+        results.append(RunBenchResult(name, len(seqs[name].masks), t1 - t0, t2 - t1))
+    return results
+
+
+def _run_table(results: list[RunBenchResult]) -> str:
+    head = f"{'scenario':<18} {'frames':>6} {'stage 1 s/frame':>15} {'stage 2':>8} {'both':>8}"
+    lines = [head, "-" * len(head)]
+    for r in results:
+        lines.append(
+            f"{r.scenario:<18} {r.frames:>6} {r.stage1 / r.frames:>15.3f} "
+            f"{r.stage2 / r.frames:>8.3f} {(r.stage1 + r.stage2) / r.frames:>8.3f}"
+        )
+    return "\n".join(lines)
+
+
 def _pin_to_one_cpu() -> str:
     """Pin this process to one CPU where the OS allows it; say what was done."""
     if not hasattr(os, "sched_setaffinity"):
@@ -394,7 +468,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--only",
         nargs="+",
         metavar="NAME",
-        help=f"run only these workloads; {TRACK_SECTION!r}: the stage-1 tracker section",
+        help=f"run only these workloads; {TRACK_SECTION!r}: the stage-1 tracker section; "
+        f"{RUN_SECTION!r}: both stages of artipose run",
     )
     parser.add_argument(
         "--track-frames",
@@ -424,7 +499,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--track-beams must be at least 1, got {args.track_beams}")
     only = args.only
     with_track = only is not None and TRACK_SECTION in only
-    stage2 = None if only is None else [n for n in only if n != TRACK_SECTION]
+    with_run = only is not None and RUN_SECTION in only
+    stage2 = None if only is None else [n for n in only if n not in (TRACK_SECTION, RUN_SECTION)]
     pin = "not pinned (--no-pin)" if args.no_pin else _pin_to_one_cpu()
     threads = _threads_note()
     try:
@@ -434,6 +510,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     track_results: list[TrackBenchResult] = []
     if with_track:
         track_results = run_track_benchmarks(args.track_frames or None, args.track_beams)
+    run_results: list[RunBenchResult] = []
+    if with_run:
+        run_results = run_pipeline_benchmarks(args.track_frames or None)
     if results:
         print("artipose stage-2 benchmark, one core")
         print(f"  threads: {threads}")
@@ -463,6 +542,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         print()
         print(_track_table(track_results))
+    if run_results:
+        if results or track_results:
+            print()
+        frames_note = (
+            f"the first {args.track_frames} frames"
+            if args.track_frames
+            else "each scenario's own length"
+        )
+        print("artipose run benchmark (stage 1 + stage 2, beam 5), one core")
+        print(f"  threads: {threads}")
+        print(f"  cpu: {pin}")
+        print(
+            f"  simulated scenarios, seed {TRACK_SEED}, 320x240, {frames_note}; one run each "
+            "(warm-up excluded); target <= 0.3 s per frame for both stages"
+        )
+        print()
+        print(_run_table(run_results))
     if args.json is not None:
         payload = {
             "frames": args.frames,
@@ -477,6 +573,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if with_track:
             payload["track_frames"] = args.track_frames or None
             payload["track"] = [r.to_json() for r in track_results]
+        if with_run:
+            payload["run"] = [r.to_json() for r in run_results]
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(payload, indent=2) + "\n")
         print(f"\nwrote {args.json}")
