@@ -257,6 +257,113 @@ def test_beam_size_is_respected(beam):
     assert max(counts) == beam  # eight candidates per hypothesis fill any of these beams
 
 
+@pytest.mark.parametrize("root", ["fixed", "free"])
+@pytest.mark.parametrize("links", [1, 2, 3, 5])
+def test_chain_2d_is_the_models_observation_and_jacobian(root, links):
+    """The step's own 2d observation and Jacobian are the model's, to the last bit."""
+    rng = np.random.default_rng(links)
+    model = ChainModel(links, "2d", root, (7.5,) if root == "fixed" else ())
+    lay = model.layout(True)
+    problem = _problem(model)
+    for _ in range(20):
+        x = rng.normal(size=lay.size)
+        x[lay.theta] = rng.uniform(-4.0, 4.0, links)
+        x[lay.r] = rng.uniform(10.0, 90.0, links)
+        h, J = ekf._chain_2d(problem, x)
+        np.testing.assert_array_equal(h, model.observe_points(x, lay)[:, 0])
+        np.testing.assert_array_equal(J, model.point_jacobian(x, lay)[:, 0, :])
+        np.testing.assert_array_equal(ekf._chain_2d(problem, x, jacobian=False)[0], h)
+
+
+@pytest.mark.parametrize("space", ["2d", "3d"])
+@pytest.mark.parametrize("root", ["fixed", "free"])
+def test_observation_skips_missing_coordinates_and_a_fixed_root(space, root):
+    rng = np.random.default_rng(11)
+    model = ChainModel(3, space, root)
+    lay = model.layout(True)
+    problem = _problem(model)
+    x = np.r_[rng.normal(size=lay.size - 3), rng.uniform(30.0, 70.0, 3)]
+    q = np.array([0.9, 0.2, -0.3, 0.1]) if space == "3d" else None
+    q = None if q is None else q / np.linalg.norm(q)
+    pts = model.observe_points(x, lay, q) + rng.normal(size=(4, model.image_dim))
+    h_all = model.observe_points(x, lay, q)
+    J_all = model.point_jacobian(x, lay, q)
+    for missing in [(), ((2, 0),), ((1, 0), (3, model.image_dim - 1)), ((0, 0),)]:
+        p = pts.copy()
+        for idx in missing:
+            p[idx] = np.nan
+        mask = np.isfinite(p)
+        if root == "fixed":
+            mask[0] = False
+        y, h, J = ekf._observation(problem, x, q, p)
+        np.testing.assert_array_equal(y, p[mask])
+        np.testing.assert_allclose(h, h_all[mask], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J, J_all[mask], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            ekf._residual(problem, x, q, p), p[mask] - h_all[mask], rtol=0, atol=1e-12
+        )
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_truncate_is_truncate_all(seed):
+    """The step's truncation cuts the same faces in the same order as
+    :func:`artipose.truncation.truncate_all`: the same moments (to rounding), an exactly
+    symmetric covariance, the same standardised distances."""
+    from artipose.truncation import truncate_all
+
+    rng = np.random.default_rng(300 + seed)
+    model = ChainModel(3, "2d", "fixed")
+    lay = model.layout(True)
+    n = lay.size
+    # table-4.1-like sparse rows and a few dense ones, some violated by the mean
+    rows, b = [], []
+    for i, j in [(0, 1), (1, 2)]:
+        for sign in (1.0, -1.0):
+            row = np.zeros(n)
+            row[i], row[j] = sign, -sign
+            rows.append(row)
+            b.append(rng.uniform(0.05, 0.5))
+    for i in range(n):
+        row = np.zeros(n)
+        row[i] = 1.0
+        rows.append(row)
+        b.append(rng.normal(scale=0.5))
+    for _ in range(3):
+        rows.append(rng.normal(size=n))
+        b.append(rng.normal())
+    phi, b = np.array(rows), np.array(b)
+    problem = _problem(model, phi, b)
+    L = rng.normal(size=(n, n)) * 0.3
+    cov = L @ L.T + 0.01 * np.eye(n)
+    cov = 0.5 * (cov + cov.T)
+    g = Gaussian(rng.normal(scale=0.3, size=n), cov)
+    ref, c_ref = truncate_all(g, phi, b)
+    got, c = ekf._truncate(problem, g)
+    np.testing.assert_allclose(c, c_ref, rtol=1e-12, atol=1e-12)
+    scale = np.abs(cov).max()
+    np.testing.assert_allclose(got.mean, ref.mean, rtol=0, atol=1e-12 * max(scale, 1.0))
+    np.testing.assert_allclose(got.cov, ref.cov, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_array_equal(got.cov, got.cov.T)
+    assert got.cov.flags.c_contiguous
+    # nothing within 8 σ of a face: the Gaussian itself comes back
+    far = _problem(model, phi, phi @ g.mean + 9.0 * np.sqrt(np.diag(phi @ cov @ phi.T)))
+    same, _ = ekf._truncate(far, g)
+    assert same is g
+
+
+def test_solve_spd_is_the_solve_and_survives_an_indefinite_matrix():
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(4, 4))
+    S = A @ A.T + 2.0 * np.eye(4)
+    B = rng.normal(size=(4, 9))
+    np.testing.assert_allclose(ekf._solve_spd(S, B, 2.0), np.linalg.solve(S, B), rtol=1e-12)
+    # numerically indefinite: the eigenvalues are raised to the floor
+    w = np.array([-1e-9, 1.0, 3.0, 10.0])
+    V = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    X = ekf._solve_spd(V @ np.diag(w) @ V.T, B, 0.5)
+    np.testing.assert_allclose(X, V @ np.diag(1.0 / np.maximum(w, 0.5)) @ V.T @ B, atol=1e-10)
+
+
 def test_ekf_truncation_loses_link_3():
     m = run_experiment("ekf-truncation")
     assert m["lost_frame"] is not None, m
