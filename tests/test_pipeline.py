@@ -11,11 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_report  # tests/ is on the path: the report's page helpers
 
 from artipose.cli import main
 from artipose.hand import KEYPOINT_NAMES
 from artipose.handsim import load_truth, make_hand_sequence, write_sequence
 from artipose.pipeline import default_sequence, run_pipeline
+
+browser = test_report.browser  # the headless-Chromium fixture (skips without Chromium)
 
 FRAMES = 8
 
@@ -134,3 +137,47 @@ def test_bad_constraints_file_is_refused_before_tracking(sequence, tmp_path):
     line = error_line(err)
     assert "hand.toml" in line
     assert not (tmp_path / "o" / "stage1").exists()
+
+
+def test_run_report_holds_both_stages(result):
+    """``report.html`` of a run: stage 1's frames with stage 2's bounds of the 15 phalanx
+    lengths and 15 flexion angles (one band per region), the true lengths as lines, and
+    each finger's regions in every frame's table."""
+    out, _ = result
+    data = test_report.Page((out / "report.html").read_text(encoding="utf-8")).data()
+    groups = [r["group"] for r in data["ranges"]]
+    assert groups.count("stage 2: phalanx lengths (px)") == 15
+    assert groups.count("stage 2: flexion angles (deg)") == 15
+    refined = json.loads((out / "refined.json").read_text())
+    final = {
+        f"{f['finger']} {name}": f["final_lengths_px"][j]
+        for f in refined["fingers"]
+        for j, name in enumerate(f["phalanges"])
+    }
+    for r in data["ranges"]:
+        if r["group"] == "stage 2: phalanx lengths (px)":
+            lo = np.asarray(r["lower"], dtype=float)[-1]
+            hi = np.asarray(r["upper"], dtype=float)[-1]
+            assert np.nanmin(lo) == pytest.approx(final[r["name"]][0])
+            assert np.nanmax(hi) == pytest.approx(final[r["name"]][1])
+            assert r["truth"] is not None
+    assert len(data["frames"]) == FRAMES
+    for rows in data["hypotheses"]:
+        assert sum(str(row.get("rank", "")).startswith("stage 2") for row in rows) == 5
+
+
+def test_run_report_in_chromium(result, browser):
+    """The run's page loads in headless Chromium without an error and the slider moves
+    every chart's marker (skipped, saying why, where Chromium is not installed)."""
+    out, _ = result
+    test_report.load(browser, out / "report.html")
+    s0 = test_report.state(browser)
+    browser.execute_script(
+        "var s = document.getElementById('frame'); s.value = '3';"
+        "s.dispatchEvent(new Event('input', {bubbles: true}));"
+    )
+    s3 = test_report.state(browser)
+    assert s3["number"] == "3" and s3["src"] != s0["src"]
+    assert s0["charts"] >= 30
+    assert all(b > a for a, b in zip(s0["markers"], s3["markers"], strict=True))
+    assert browser.execute_script("return window.__errors") == []
