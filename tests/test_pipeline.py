@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_report  # tests/ is on the path: the report's page helpers
+from test_track import error_line
 
 from artipose.cli import main
 from artipose.hand import KEYPOINT_NAMES
@@ -28,13 +29,6 @@ def run(*argv: str) -> tuple[int, str, str]:
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = main(["run", *argv])
     return code, out.getvalue(), err.getvalue()
-
-
-def error_line(err: str) -> str:
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("artipose: error: "), err
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

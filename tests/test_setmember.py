@@ -670,6 +670,32 @@ def test_full_estimator_100k_frames():
         frame += piece
 
 
+def _envelope_reference(v: np.ndarray, gi: np.ndarray) -> tuple[float, float]:
+    """The envelope rule written out sample by sample: each sample's value widened by half
+    its largest change to a grid neighbour (the whole change on the border, where a
+    neighbour along some axis is missing; the largest slope seen where it has none)."""
+    where = {tuple(g): k for k, g in enumerate(gi)}
+    n, a = gi.shape
+    slack = np.zeros(n)
+    border = np.zeros(n, dtype=bool)
+    for k, g in enumerate(gi):
+        for ax in range(a):
+            for shift in (-1, 1):
+                nb = list(g)
+                nb[ax] += shift
+                j = where.get(tuple(nb))
+                if j is None:
+                    border[k] = True
+                else:
+                    slack[k] = max(slack[k], abs(v[j] - v[k]))
+    if n == 1:
+        border[:] = True
+    if np.any(slack == 0.0) and np.any(slack > 0.0):
+        slack = np.where(slack == 0.0, slack.max(), slack)
+    slack = np.where(border, slack, 0.5 * slack)
+    return float(np.min(v - slack)), float(np.max(v + slack))
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     seed=SEEDS,
@@ -677,10 +703,10 @@ def test_full_estimator_100k_frames():
     npts=st.integers(2, 5),
     keep=st.floats(0.05, 1.0),
 )
-def test_envelopes_of_all_rows_equal_each_rows_envelope(seed, a, npts, keep):
-    """The n-D envelope computed for every row at once gives exactly the numbers of
-    ``_envelope`` row by row, on random subsets of a grid (holes, borders, isolated
-    samples, constant rows)."""
+def test_envelopes_follow_the_neighbour_rule(seed, a, npts, keep):
+    """The n-D envelope of several rows at once and of one row equal the rule written out
+    sample by sample, on random subsets of a grid (holes, borders, isolated samples,
+    constant rows)."""
     from artipose import setmember as sm
 
     rng = np.random.default_rng(seed)
@@ -696,6 +722,7 @@ def test_envelopes_of_all_rows_equal_each_rows_envelope(seed, a, npts, keep):
     )
     sel = np.ones(n, dtype=bool)
     lo, hi = sm._envelopes(v, samples, sel)
-    ref = [sm._envelope(r, samples, sel) for r in v]
-    assert np.array_equal(lo, [r[0] for r in ref])
-    assert np.array_equal(hi, [r[1] for r in ref])
+    for row, l1, h1 in zip(v, lo, hi, strict=True):
+        ref = _envelope_reference(row, gi)
+        assert (l1, h1) == pytest.approx(ref, rel=1e-12, abs=1e-12)
+        assert sm._envelope(row, samples, sel) == pytest.approx(ref, rel=1e-12, abs=1e-12)

@@ -555,24 +555,23 @@ def _run(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------
 
 
-def _positive_float(text: str) -> float:
+def _number(text: str, positive: bool) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    if not math.isfinite(value) or (positive and value <= 0):
+        what = "a positive number" if positive else "a number"
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return value
+
+
+def _positive_float(text: str) -> float:
+    return _number(text, positive=True)
 
 
 def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
-    return value
+    return _number(text, positive=False)
 
 
 def _lift(args: argparse.Namespace) -> int:
@@ -635,6 +634,26 @@ def _lift(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------
 # the parser
 # ----------------------------------------------------------------------------------------
+
+
+def _tracking_options(parser: argparse.ArgumentParser) -> None:
+    """``--out``, ``--beam``, ``--hand`` and ``--mask``: the options of stage 1's input."""
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--beam",
+        type=_positive_int,
+        default=5,
+        metavar="B",
+        help="hypotheses kept per frame in stage 1 (default 5)",
+    )
+    parser.add_argument(
+        "--hand", choices=("right", "left"), default="right", help="which hand (default right)"
+    )
+    parser.add_argument(
+        "--mask",
+        action="store_true",
+        help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -733,22 +752,7 @@ def _parser() -> argparse.ArgumentParser:
         "truth.json is beside INPUT, metrics.json, metrics.csv and errors.png into DIR.",
     )
     track.add_argument("input", metavar="INPUT", help="folder of images, an image or a video")
-    track.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    track.add_argument(
-        "--beam",
-        type=_positive_int,
-        default=5,
-        metavar="B",
-        help="hypotheses kept per frame (default 5)",
-    )
-    track.add_argument(
-        "--hand", choices=("right", "left"), default="right", help="which hand (default right)"
-    )
-    track.add_argument(
-        "--mask",
-        action="store_true",
-        help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
-    )
+    _tracking_options(track)
     track.set_defaults(handler=_track)
 
     run = sub.add_parser(
@@ -767,22 +771,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="folder of images, an image or a video (default: the bundled sequence)",
     )
-    run.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    run.add_argument(
-        "--beam",
-        type=_positive_int,
-        default=5,
-        metavar="B",
-        help="hypotheses kept per frame in stage 1 (default 5)",
-    )
-    run.add_argument(
-        "--hand", choices=("right", "left"), default="right", help="which hand (default right)"
-    )
-    run.add_argument(
-        "--mask",
-        action="store_true",
-        help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
-    )
+    _tracking_options(run)
     run.add_argument(
         "--constraints",
         metavar="FILE",

@@ -575,15 +575,10 @@ def _load_rules(path: str | os.PathLike[str] | None) -> dict[str, list[str]]:
 
 # ----------------------------------------------------------------------------- evaluation
 def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
-    from .handsim import make_hand_sequence, truth_json
-    from .rough import RoughTracker, TrackConfig
+    from .handsim import truth_json
+    from .track import simulate_and_track
 
-    name, seed, beam = job
-    seq = make_hand_sequence(name, seed)
-    tracker = RoughTracker(TrackConfig(beam=beam))
-    for mask in seq.masks:
-        tracker.step(mask)
-    track = tracker.result()
+    seq, track = simulate_and_track(*job)
     t0 = time.perf_counter()
     ref = refine_hand(track, _load_rules(None))
     seconds = (time.perf_counter() - t0) / max(1, len(seq.masks))
@@ -601,16 +596,9 @@ def evaluate_scenarios(
 ) -> list[dict[str, Any]]:
     """The run's ``metrics.json`` on every simulated (scenario, seed), simulated in
     memory; ``jobs`` worker processes."""
-    from tqdm import tqdm
+    from .track import map_jobs
 
-    work = [(n, s, beam) for n in scenarios for s in seeds]
-    if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(jobs) as pool:
-            it = pool.map(_evaluate_one, work)
-            return list(tqdm(it, total=len(work), desc="evaluate", disable=not progress))
-    return [_evaluate_one(w) for w in tqdm(work, desc="evaluate", disable=not progress)]
+    return map_jobs(_evaluate_one, [(n, s, beam) for n in scenarios for s in seeds], jobs, progress)
 
 
 def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

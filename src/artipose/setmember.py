@@ -689,8 +689,7 @@ def _envelope_1d(v: NDArray[np.float64], idx: NDArray[np.intp]):
 def _envelopes(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]):
     """:func:`_envelope` for every row of ``values`` (m, N_sel): ``(lower (m,), upper (m,))``.
 
-    The grid neighbourhoods are found once for all rows (the same numbers as calling
-    :func:`_envelope` row by row)."""
+    The grid neighbourhoods are found once for all rows."""
     if s.grid_index.shape[1] == 1:
         return _envelope_1d(values, s.grid_index[sel, 0])
     return _envelope_rows(np.atleast_2d(values), s.grid_index[sel])
@@ -743,41 +742,12 @@ def _envelope(
     or the whole change where a neighbour is missing (the border). Returns
     ``(lower, upper)`` over the selected samples ``sel``.
     """
-    v = values
     gi = s.grid_index[sel]
-    n, a = gi.shape
-    if a == 1:
-        lo, hi = _envelope_1d(v[None, :], gi[:, 0])
-        return float(lo[0]), float(hi[0])
-    slack = np.zeros(n)
-    border = np.zeros(n, dtype=bool)
-    if n > 1:
-        for ax in range(a):
-            others = [gi[:, j] for j in range(a) if j != ax]
-            order = np.lexsort([gi[:, ax], *others])
-            g = gi[order]
-            same_line = np.ones(n - 1, dtype=bool)
-            for j in range(a):
-                if j != ax:
-                    same_line &= g[1:, j] == g[:-1, j]
-            adjacent = same_line & (g[1:, ax] - g[:-1, ax] == 1)
-            d = np.where(adjacent, np.abs(np.diff(v[order])), 0.0)
-            local = np.zeros(n)
-            local[:-1] = np.maximum(local[:-1], d)
-            local[1:] = np.maximum(local[1:], d)
-            has_next = np.zeros(n, dtype=bool)
-            has_prev = np.zeros(n, dtype=bool)
-            has_next[:-1] = adjacent
-            has_prev[1:] = adjacent
-            back = np.empty(n, dtype=np.intp)
-            back[order] = np.arange(n)
-            slack = np.maximum(slack, local[back])
-            border |= ~(has_next & has_prev)[back]
-    isolated = slack == 0.0
-    if np.any(isolated) and np.any(~isolated):
-        slack = np.where(isolated, np.max(slack), slack)  # no neighbour: the largest slope seen
-    slack = np.where(border, slack, 0.5 * slack)
-    return float(np.min(v - slack)), float(np.max(v + slack))
+    if gi.shape[1] == 1:
+        lo, hi = _envelope_1d(values[None, :], gi[:, 0])
+    else:
+        lo, hi = _envelope_rows(values[None, :], gi)
+    return float(lo[0]), float(hi[0])
 
 
 def _linearisation_point(

@@ -47,7 +47,7 @@ import csv
 import math
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -657,15 +657,24 @@ def run_track(
 # ----------------------------------------------------------------------------- evaluation
 
 
-def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
-    from .handsim import make_hand_sequence, truth_json
+def simulate_and_track(name: str, seed: int, beam: int = 5):
+    """Simulate scenario ``name`` with ``seed`` (in memory) and track it with the default
+    tracker at ``beam``: ``(HandSequence, Track)``."""
+    from .handsim import make_hand_sequence
 
-    name, seed, beam = job
     seq = make_hand_sequence(name, seed)
     tracker = RoughTracker(TrackConfig(beam=beam))
     for mask in seq.masks:
         tracker.step(mask)
-    return evaluate_track(tracker.result(), truth_json(seq), beam=beam)
+    return seq, tracker.result()
+
+
+def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
+    from .handsim import truth_json
+
+    name, seed, beam = job
+    seq, track = simulate_and_track(name, seed, beam)
+    return evaluate_track(track, truth_json(seq), beam=beam)
 
 
 def evaluate_scenarios(
@@ -677,16 +686,22 @@ def evaluate_scenarios(
 ) -> list[dict[str, Any]]:
     """``metrics.json`` of the default tracker on every simulated (scenario, seed, beam),
     simulated in memory; ``jobs`` worker processes."""
+    work = [(n, s, b) for b in beams for n in scenarios for s in seeds]
+    return map_jobs(_evaluate_one, work, jobs, progress)
+
+
+def map_jobs(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int, progress: bool) -> list:
+    """``[fn(w) for w in work]`` in ``jobs`` worker processes (1: in this one), in order,
+    with a progress bar on stderr."""
     from tqdm import tqdm
 
-    work = [(n, s, b) for b in beams for n in scenarios for s in seeds]
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as pool:
-            it = pool.map(_evaluate_one, work)
+            it = pool.map(fn, work)
             return list(tqdm(it, total=len(work), desc="evaluate", disable=not progress))
-    return [_evaluate_one(w) for w in tqdm(work, desc="evaluate", disable=not progress)]
+    return [fn(w) for w in tqdm(work, desc="evaluate", disable=not progress)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
