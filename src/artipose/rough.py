@@ -50,7 +50,16 @@ from .hand import (
     palm_rotation,
     pose_limits,
 )
-from .render import Window, batch_window, palm_halfplanes, render_masks
+from .render import (
+    _MARGIN32,
+    Window,
+    _ambiguous,
+    _halfplane_spans,
+    batch_window,
+    palm_halfplanes,
+    palm_window,
+    render_masks,
+)
 from .silhouette import FeatureConfig, Features, Protrusion, SilhouetteError, extract_features
 
 __all__ = [
@@ -73,6 +82,7 @@ __all__ = [
 ]
 
 _LOG_TINY = -1e30
+_BLOCK = 512  # candidates per block of the sample-point arrays of capsule_overhang
 
 
 class InitialisationError(ValueError):
@@ -208,6 +218,18 @@ def sample_mask(mask: NDArray[np.bool_], window: Window) -> NDArray[np.bool_]:
     return out
 
 
+def _dilate_square(masks: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """3 x 3 binary dilation of each mask (N, H, W), outside = False: ``binary_dilation``
+    with a (1, 3, 3) block of ones, as a row pass and a column pass."""
+    rows = masks.copy()
+    rows[..., 1:] |= masks[..., :-1]
+    rows[..., :-1] |= masks[..., 1:]
+    out = rows.copy()
+    out[..., 1:, :] |= rows[..., :-1, :]
+    out[..., :-1, :] |= rows[..., 1:, :]
+    return out
+
+
 def _mean_length(
     area: NDArray[np.float64], contact: NDArray[np.float64], c_scale: float
 ) -> NDArray[np.float64]:
@@ -248,6 +270,19 @@ def _along(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.fl
     return points[g, idx] + t * seg[g, idx]
 
 
+def _along_one(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_along` for one polyline ``points`` (J, 2) shared by all G rows of ``s``
+    (G, M): the same numbers, with the polyline's lengths computed once."""
+    seg = np.diff(points, axis=0)
+    seglen = np.linalg.norm(seg, axis=-1)  # (J-1,)
+    cum = np.concatenate([np.zeros(1), np.cumsum(seglen)])
+    # the number of interior cumulative lengths <= s (cum is non-decreasing)
+    idx = np.searchsorted(cum[1:-1], s, side="right")
+    t = (s - cum[idx]) / np.maximum(seglen[idx], 1e-12)
+    t = np.clip(t, 0.0, 1.0)[..., None]
+    return points[idx] + t * seg[idx]
+
+
 def tip_axis_scores(
     joints: NDArray[np.float64],
     feature: Protrusion,
@@ -268,6 +303,16 @@ def tip_axis_scores(
     the feature's tip-side end is pulled back by ``radius`` along its axis before matching.
     """
     g = len(joints)
+    if g > _BLOCK:  # rows are independent: blocks that stay in the cache
+        parts = [
+            tip_axis_scores(joints[k : k + _BLOCK], feature, c_scale, radius, samples)
+            for k in range(0, g, _BLOCK)
+        ]
+        return (
+            np.concatenate([x[0] for x in parts]),
+            np.concatenate([x[1] for x in parts]),
+            parts[0][2],
+        )
     tip, axis_pts = _pull_back(feature, radius)
     feat = axis_pts[None]  # (1, K, 2)
     flen = float(np.linalg.norm(np.diff(axis_pts, axis=0), axis=1).sum())
@@ -282,7 +327,7 @@ def tip_axis_scores(
         length = np.minimum(mlen, flen)
         s = length[:, None] * np.linspace(0.0, 1.0, samples)[None]
         pm = _along(model, s)
-        pf = _along(np.broadcast_to(feat, (g, *feat.shape[1:])), s)
+        pf = _along_one(feat[0], s)
         x_fa[:, c] = np.linalg.norm(pm - pf, axis=-1).mean(axis=1) / c_scale
     return x_ft, x_fa, matches
 
@@ -325,48 +370,72 @@ def capsule_overhang(
     pixel wide band outside the silhouette that touches it) divided by one pixel — the
     sums eq. 2.5 needs, as :func:`mean_overhang` counts them on a pixel grid.
     """
+    if len(start) > _BLOCK:  # rows are independent: blocks that stay in the cache
+        return np.concatenate(
+            [
+                capsule_overhang(
+                    start[k : k + _BLOCK],
+                    end[k : k + _BLOCK],
+                    radius,
+                    silhouette,
+                    near,
+                    c_scale,
+                    along,
+                    across,
+                )
+                for k in range(0, len(start), _BLOCK)
+            ]
+        )
     g, n_seg = start.shape[:2]
     d = end - start
     length = np.linalg.norm(d, axis=-1)  # (G, S)
     unit = d / np.maximum(length, 1e-9)[..., None]
-    normal = np.stack([-unit[..., 1], unit[..., 0]], axis=-1)
     r = np.asarray(radius, float)[None, :]
     ext = length + 2 * r
     sa = (np.arange(along) + 0.5) / along  # (A,)
     sw = ((np.arange(across) + 0.5) / across) * 2 - 1  # (W,)
     pos = -r[..., None] + ext[..., None] * sa  # (G, S, A) along the axis from start
     off = r[..., None] * sw  # (1, S, W)
-    pts = (
-        start[:, :, None, None]
-        + unit[:, :, None, None] * pos[..., None, None]
-        + normal[:, :, None, None] * off[:, :, None, :, None]
-    )  # (G, S, A, W, 2)
+    # the lattice points (G, S, A, W), one coordinate at a time; normal = (-unit_v, unit_u)
+    pos4, off4 = pos[..., None], off[:, :, None, :]
+    pu = (start[..., 0, None, None] + unit[..., 0, None, None] * pos4) + (
+        -unit[..., 1, None, None]
+    ) * off4
+    pv = (start[..., 1, None, None] + unit[..., 1, None, None] * pos4) + (
+        unit[..., 0, None, None] * off4
+    )
     weight = (ext / along)[..., None, None] * (2 * r / across)[..., None, None]
     # inside this capsule's stadium
     t = np.clip(pos, 0.0, length[..., None])
     axial = pos - t  # distance beyond the segment's ends along the axis
-    inside = axial[..., None] ** 2 + off[:, :, None, :] ** 2 <= (r**2)[..., None, None]
+    inside = axial[..., None] ** 2 + off4**2 <= (r**2)[..., None, None]
     # not inside the previous capsule of the chain
     if n_seg > 1:
         prev_a, prev_b = start[:, :-1], end[:, :-1]
-        q = pts[:, 1:]
         ab = prev_b - prev_a
         len2 = np.maximum((ab**2).sum(-1), 1e-12)[:, :, None, None]
-        rel = q - prev_a[:, :, None, None]
-        tt = np.clip((rel * ab[:, :, None, None]).sum(-1) / len2, 0.0, 1.0)
-        e = rel - tt[..., None] * ab[:, :, None, None]
-        dup = (e**2).sum(-1) <= (r[:, :-1] ** 2)[..., None, None]
+        abu, abv = ab[..., 0, None, None], ab[..., 1, None, None]
+        ru = pu[:, 1:] - prev_a[..., 0, None, None]
+        rv = pv[:, 1:] - prev_a[..., 1, None, None]
+        tt = np.clip((ru * abu + rv * abv) / len2, 0.0, 1.0)
+        eu = ru - tt * abu
+        ev = rv - tt * abv
+        dup = eu**2 + ev**2 <= (r[:, :-1] ** 2)[..., None, None]
         inside[:, 1:] &= ~dup
+    # silhouette (bit 0) and band (bit 1) with one pixel of neither around the image: a
+    # point off the image reads the border, as the in-image test of a plain lookup gives
     h, w = silhouette.shape
-    col = np.rint(pts[..., 0]).astype(int)
-    row = np.rint(pts[..., 1]).astype(int)
-    inimg = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    colc, rowc = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
-    out = inside & ~(silhouette[rowc, colc] & inimg)
-    touch = inside & near[rowc, colc] & inimg
+    code = np.zeros((h + 2, w + 2), np.uint8)
+    code[1:-1, 1:-1] = silhouette | (near.astype(np.uint8) << 1)
+    # nearest pixel, clipped to the border (in float: the values are whole numbers)
+    col = np.clip(np.rint(pu), -1.0, w) + 1.0
+    row = np.clip(np.rint(pv), -1.0, h) + 1.0
+    seen = code.ravel()[(row * (w + 2) + col).astype(np.intp)]
+    out = inside & ((seen & 1) == 0)
+    touch = inside & ((seen & 2) != 0)
     wts = np.broadcast_to(weight, inside.shape)
-    area = (wts * out).sum(axis=(1, 2, 3))
-    contact = (wts * touch).sum(axis=(1, 2, 3))
+    area = np.where(out, wts, 0.0).sum(axis=(1, 2, 3))
+    contact = np.where(touch, wts, 0.0).sum(axis=(1, 2, 3))
     return _mean_length(area, contact, c_scale)
 
 
@@ -376,9 +445,60 @@ def palm_overhang(
     """Mean overhang length ``x_p`` (eq. 2.5) of the palm plates of candidates (N, 25).
 
     The same numbers as :func:`mean_overhang` on :func:`~artipose.render.render_masks`
-    (palm only) at spacing ``step``, but the plate's half-planes are tested only at the
-    grid points outside the silhouette, the only ones that can overhang.
+    (palm only) at spacing ``step``, with the plate's half-planes tested in float32 at the
+    grid points outside the silhouette, the only ones that can overhang. The test is
+    evaluated only where its outcome is not already known from the plate's span in each
+    pixel row (:func:`~artipose.render._halfplane_spans`); inside the spans the points are
+    counted from running sums along the rows. The grid is that of
+    :func:`~artipose.render.batch_window`, cut to the plates
+    (:func:`~artipose.render.palm_window`): a plate's points and their neighbours lie
+    well inside either window.
     """
+    win = palm_window(shape, poses, step=step)
+    sil = sample_mask(mask, win)
+    outside = ~sil
+    near = ndimage.binary_dilation(sil) & outside
+    u, v = win.points()
+    pu, pv = u.astype(np.float32), v.astype(np.float32)
+    normals, offsets = palm_halfplanes(shape, poses)
+    normals = normals.astype(np.float32)
+    tol = np.float32(1e-9 * shape.palm_length)
+    bounds = (offsets + tol).astype(np.float32)  # (N, M)
+    lo_in, hi_in, lo_out, hi_out = _halfplane_spans(
+        normals[..., 0].astype(float),
+        normals[..., 1].astype(float),
+        bounds.astype(float),
+        pu.astype(float),
+        pv.astype(float),
+        _MARGIN32,
+    )
+    h = len(v)
+    rows = np.arange(h)[None]
+    area = np.zeros(len(poses), np.intp)
+    contact = np.zeros(len(poses), np.intp)
+    inner = lo_in <= hi_in
+    for flags, total in ((outside, area), (near, contact)):
+        run = np.zeros((h, len(u) + 1), np.intp)
+        np.cumsum(flags, axis=1, out=run[:, 1:])
+        total += np.where(inner, run[rows, hi_in + 1] - run[rows, lo_in], 0).sum(axis=1)
+    key, col = _ambiguous(lo_in, hi_in, lo_out, hi_out)
+    n, row = np.divmod(key, h)
+    keep = outside[row, col]
+    n, row, col = n[keep], row[keep], col[keep]
+    if n.size:
+        ok = np.ones(n.size, bool)
+        for m in range(normals.shape[1]):
+            ok &= normals[n, m, 0] * pu[col] + normals[n, m, 1] * pv[row] <= bounds[n, m]
+        area += np.bincount(n[ok], minlength=len(poses))
+        contact += np.bincount(n[ok & near[row, col]], minlength=len(poses))
+    return _mean_length(area * step * step, contact * step, shape.palm_length)
+
+
+def _palm_overhang_dense(
+    shape: HandShape, poses: NDArray[np.float64], mask: NDArray[np.bool_], step: float
+) -> NDArray[np.float64]:
+    """:func:`palm_overhang` by testing every grid point outside the silhouette (the
+    reference the span evaluation must equal)."""
     win = batch_window(shape, poses, step=step)
     sil = sample_mask(mask, win)
     near = ndimage.binary_dilation(sil) & ~sil
@@ -444,6 +564,23 @@ def finger_log_prior(
     inside = np.all(np.abs(z) <= neighbourhood + 1e-9, axis=1)
     gauss = np.where(inside, np.log1p(-surprise) - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
     return np.logaddexp(gauss, np.log(surprise))
+
+
+def _logaddexp_rows(terms: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.logaddexp.reduce(terms, axis=0)`` for terms (P, N) that are either ``_LOG_TINY``
+    or far above it: the same sequence of ``logaddexp`` down the rows, evaluated only where
+    both operands are above ``_LOG_TINY`` (elsewhere ``logaddexp`` returns the larger one
+    exactly: ``exp`` of the difference is 0)."""
+    live = terms > _LOG_TINY / 2
+    acc = terms[0].copy()
+    acc_live = live[0].copy()
+    for t, t_live in zip(terms[1:], live[1:], strict=True):
+        both = np.flatnonzero(acc_live & t_live)
+        merged = np.logaddexp(acc[both], t[both])
+        np.maximum(acc, t, out=acc)
+        acc[both] = merged
+        acc_live |= t_live
+    return acc
 
 
 def posterior(log_prior: NDArray[np.float64], log_lik: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -550,7 +687,116 @@ def _finger_axes(shape: HandShape, pose: NDArray[np.float64], finger: int):
 
 
 def _steps(shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig) -> NDArray[np.float64]:
-    """Adaptive quantisation steps (25,) at ``pose`` (eq. 2.3): ``S_c / D`` capped."""
+    """Adaptive quantisation steps (25,) at ``pose`` (eq. 2.3): ``S_c / D`` capped.
+
+    The rates ``D`` are :func:`area_rate` of the palm's and the fingers' contours
+    (:func:`_palm_contour`, :func:`_finger_contour`) about each parameter's axis; the
+    contour points' velocities are computed for all fingers and axes at once, with the same
+    arithmetic, and each rate's final dot product is taken per contour as
+    :func:`area_rate` takes it.
+    """
+    c = shape.palm_length
+    s_c = cfg.area_step * c * c
+    steps = np.full(POSE_SIZE, cfg.max_step)
+    steps[:2] = cfg.translation_step * c
+    pts, nrm, ds = _palm_contour(shape, pose)
+    joints = hand_points(shape, pose[None])[0]  # (5, 4, 3)
+    fp, fn, fd, seg_of = _finger_contours(shape, joints)
+    rot = palm_rotation(pose[2:5])
+    wrist = np.array([pose[0], pose[1], 0.0])
+    frames = [rot @ shape.finger_frames[f] for f in range(5)]
+    if shape.side == "left":
+        frames = [rot @ (np.diag([-1.0, 1.0, 1.0]) @ shape.finger_frames[f]) for f in range(5)]
+    # every (axis, centre) a finger contour turns about: the palm's three axes about the
+    # wrist, the finger's flexion axis about each of its joints, its abduction axis
+    axes = np.empty((5, 7, 3))
+    centres = np.empty((5, 7, 3))
+    axes[:, 0], axes[:, 1], axes[:, 2] = np.array([0.0, 0.0, 1.0]), rot[:, 1], rot[:, 0]
+    centres[:, :3] = wrist
+    for f in range(5):
+        axes[f, 3:6] = frames[f][:, 0]
+        centres[f, 3:6] = joints[f, :3]
+        axes[f, 6] = frames[f][:, 2]
+        centres[f, 6] = joints[f, 0]
+    speed = _normal_speed(fp[:, None], fn[:, None], axes[:, :, None], centres[:, :, None])
+    palm_speed = _normal_speed(pts[None], nrm[None], axes[0, :3, None], centres[0, :3, None])
+
+    def rate(values: NDArray[np.float64], lengths: NDArray[np.float64]) -> float:
+        return float(values.copy() @ lengths.copy())
+
+    for k in range(3):
+        d = rate(palm_speed[k], ds)
+        # the fingers turn with the palm: add their contour's rate
+        for f in range(5):
+            d += rate(speed[f, k][seg_of[f] >= 0], fd[f][seg_of[f] >= 0])
+        steps[2 + k] = s_c / max(d, 1e-9)
+    for f in range(5):
+        d_flex = 0.0
+        for j in range(3):
+            part = seg_of[f] >= j
+            d_flex += rate(speed[f, 3 + j][part], fd[f][part])
+        whole = seg_of[f] >= 0
+        d_abd = rate(speed[f, 6][whole], fd[f][whole])
+        base = 5 + 4 * f
+        steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
+        steps[base + 1] = s_c / max(d_abd, 1e-9)
+    upper = np.r_[np.inf, np.inf, np.full(3, cfg.max_palm_step), np.full(20, cfg.max_step)]
+    lower = np.r_[0.0, 0.0, np.full(3, cfg.min_palm_step), np.full(20, cfg.min_step)]
+    return np.clip(steps, lower, upper)
+
+
+def _normal_speed(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    axis: NDArray[np.float64],
+    centre: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``|[axis x (r - c)]_xy . n|`` of :func:`area_rate` for broadcast points (..., 3),
+    normals (..., 2), axes and centres (..., 3)."""
+    r = points - centre
+    vx = axis[..., 1] * r[..., 2] - axis[..., 2] * r[..., 1]
+    vy = axis[..., 2] * r[..., 0] - axis[..., 0] * r[..., 2]
+    return np.abs(vx * normals[..., 0] + vy * normals[..., 1])
+
+
+def _finger_contours(
+    shape: HandShape, joints: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """:func:`_finger_contour` of every finger from its first phalanx, for the joints
+    (5, 4, 3) of one pose: points (5, 30, 3), normals (5, 30, 2), arc elements (5, 30) and
+    the phalanx of each point (5, 30), -1 where the phalanx is degenerate (no points in
+    :func:`_finger_contour`). Point order: per phalanx, its 5 points on one side, then the
+    other's."""
+    a, b = joints[:, :3], joints[:, 1:]  # (5, 3, 3)
+    d = (b - a)[..., :2]
+    # np.linalg.norm per phalanx, as _finger_contour takes it (its rounding differs from
+    # the elementwise formula's)
+    length = np.array([np.linalg.norm(x) for x in d.reshape(15, 2)]).reshape(5, 3)
+    unit = d / np.where(length < 1e-9, 1.0, length)[..., None]
+    n = np.stack([unit[..., 1], -unit[..., 0]], axis=-1)
+    t = (np.arange(5) + 0.5) / 5
+    axis_pts = a[:, :, None] + t[:, None] * (b - a)[:, :, None]  # (5, 3, 5, 3)
+    sign = np.array([1.0, -1.0])
+    off = np.zeros((5, 3, 2, 3))
+    off[..., :2] = (sign[:, None] * shape.radii[..., None, None]) * n[:, :, None]
+    pts = axis_pts[:, :, None] + off[:, :, :, None]  # (5, 3, 2, 5, 3)
+    nrm = np.broadcast_to((sign[:, None] * n[:, :, None])[:, :, :, None], (5, 3, 2, 5, 2))
+    ds = np.broadcast_to((length / 5)[..., None, None], (5, 3, 2, 5))
+    seg = np.broadcast_to(np.arange(3)[:, None, None], (5, 3, 2, 5))
+    seg = np.where((length < 1e-9)[..., None, None], -1, seg)
+    return (
+        pts.reshape(5, 30, 3),
+        nrm.reshape(5, 30, 2),
+        ds.reshape(5, 30),
+        seg.reshape(5, 30),
+    )
+
+
+def _steps_reference(
+    shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig
+) -> NDArray[np.float64]:
+    """:func:`_steps` one contour and one :func:`area_rate` at a time (the reference the
+    batched computation must equal)."""
     c = shape.palm_length
     s_c = cfg.area_step * c * c
     steps = np.full(POSE_SIZE, cfg.max_step)
@@ -769,6 +1015,39 @@ def _fit_overlap(
 # ---------------------------------------------------------------------------------------
 
 
+def _farther(
+    points: NDArray[np.float64], ref: NDArray[np.float64], limit: float
+) -> NDArray[np.bool_]:
+    """``np.linalg.norm(points[n] - ref) > limit`` for each point (n, 2): the distances
+    are taken for all points at once and those within rounding of ``limit`` again one at a
+    time, as the scalar norm rounds them."""
+    diff = points - ref
+    d = np.linalg.norm(diff, axis=1)
+    out = d > limit
+    close = np.flatnonzero(np.abs(d - limit) <= 1e-9 * limit)
+    for n in close:
+        out[n] = np.linalg.norm(diff[n]) > limit
+    return out
+
+
+def _distinct(points: NDArray[np.float64], limit: float, most: int) -> list[int]:
+    """Greedy scan in order: a point is kept when it lies farther than ``limit`` from every
+    point kept before it, until ``most`` are kept (all such points when ``most`` < 1);
+    returns their indices."""
+    chosen: list[int] = []
+    far = np.ones(len(points), bool)
+    start = 0
+    while most < 1 or len(chosen) < most:
+        nxt = np.flatnonzero(far[start:])
+        if nxt.size == 0:
+            break
+        n = start + int(nxt[0])
+        chosen.append(n)
+        start = n + 1
+        far[start:] &= _farther(points[start:], points[n], limit)
+    return chosen
+
+
 @dataclass(frozen=True)
 class _Prediction:
     pose: NDArray[np.float64]  # theta~_i (25,)
@@ -804,12 +1083,19 @@ class RoughTracker:
         self._near_for: NDArray[np.bool_] | None = None  # the frame _near_map belongs to
         self._near_map: NDArray[np.bool_] | None = None
         self._axis_ratio: float | None = None  # _palm_axis_ratio of the base hand, once
+        self._steps_memo: dict[bytes, NDArray[np.float64]] = {}  # _steps per pose, per frame
+        # per frame: reach test and x_p per palm pose, finger search per palm (see _hands)
+        self._palm_memo: dict[bytes, tuple[bool, float]] = {}
+        self._hand_memo: dict[bytes, tuple[list, set[tuple[int, int]], NDArray[np.int64]]] = {}
 
     # -- public -------------------------------------------------------------------------
     def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
         """Process one frame's silhouette (None with ``error`` for an unreadable frame)."""
         t0 = time.perf_counter()
         index = len(self.frames)
+        self._steps_memo = {}
+        self._palm_memo = {}
+        self._hand_memo = {}
         if mask is None:
             self._history = [] if len(self._gap_frames()) >= 2 else self._history
             return self._record(FrameResult(index, "unreadable", (), 0, 0.0, error or ""))
@@ -968,28 +1254,72 @@ class RoughTracker:
         vlim = self.config.neighbourhood
         dims = np.asarray(dims)
         palm = dims[dims < 5]
+        # the palm's parameters as contiguous columns: the same elementwise arithmetic as
+        # on the (N, len(palm)) block, and its row sum of squares taken in the same order
+        cols = [np.ascontiguousarray(poses[:, k]) for k in palm]
+        fingers = [5 + 4 * f for f in range(5) if 5 + 4 * f in dims]
+        blocks = {b: poses[:, b : b + 4] for b in fingers}
         terms = np.empty((len(preds), len(poses)))
         for i, p in enumerate(preds):
-            z = (poses[:, palm] - p.pose[palm]) / sig[palm]
-            inside = np.all(np.abs(z) <= vlim + 1e-9, axis=1)
-            t = np.where(inside, p.log_pf - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+            inside = np.ones(len(poses), bool)
+            ssq = np.zeros(len(poses))
+            for j, k in enumerate(palm):
+                z = (cols[j] - p.pose[k]) / sig[k]
+                inside &= np.abs(z) <= vlim + 1e-9
+                ssq = z * z if j == 0 else ssq + z * z
+            t = np.where(inside, p.log_pf - 0.5 * ssq, _LOG_TINY)
             if self._global and self.config.palm_surprise > 0 and len(palm):
                 # only once the prediction has failed twice (see _search)
                 s_p = self.config.palm_surprise
-                g = np.where(inside, np.log1p(-s_p) - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+                g = np.where(inside, np.log1p(-s_p) - 0.5 * ssq, _LOG_TINY)
                 t = p.log_pf + np.logaddexp(g, np.log(s_p))
-            for f in range(5):
-                b = 5 + 4 * f
-                if b in dims:
-                    t = t + finger_log_prior(
-                        poses[:, b : b + 4],
-                        p.pose[b : b + 4],
-                        sig[b : b + 4],
-                        vlim,
-                        self.config.surprise,
-                    )
+            for b in fingers:
+                t = t + finger_log_prior(
+                    blocks[b], p.pose[b : b + 4], sig[b : b + 4], vlim, self.config.surprise
+                )
             terms[i] = t
-        return np.logaddexp.reduce(terms, axis=0), np.argmax(terms, axis=0)
+        return _logaddexp_rows(terms), np.argmax(terms, axis=0)
+
+    def _grid_log_prior(
+        self, grids: list[list[NDArray[np.float64]]], preds: list[_Prediction]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """:meth:`_log_prior` over the palm parameters of the concatenated grids (each the
+        'ij' mesh of five axes (n_k,), flattened in C order), computed one axis at a time:
+        each term is separable, and the sum of squares is taken in the same order."""
+        sig = self._sigma
+        vlim = self.config.neighbourhood
+        sizes = [int(np.prod([len(x) for x in axes])) for axes in grids]
+        terms = np.empty((len(preds), sum(sizes)))
+        for i, p in enumerate(preds):
+            start = 0
+            for axes, size in zip(grids, sizes, strict=True):
+                if not self._global and not all(
+                    (np.abs((x - p.pose[k]) / sig[k]) <= vlim + 1e-9).any()
+                    for k, x in enumerate(axes)
+                ):  # no point of this grid inside the prediction's neighbourhood
+                    terms[i, start : start + size] = _LOG_TINY
+                    start += size
+                    continue
+                inside = np.ones((1,) * 5, bool)
+                ssq = np.zeros((1,) * 5)
+                for k, x in enumerate(axes):
+                    z = ((x - p.pose[k]) / sig[k]).reshape([-1 if d == k else 1 for d in range(5)])
+                    inside = inside & (np.abs(z) <= vlim + 1e-9)
+                    ssq = z * z if k == 0 else ssq + z * z
+                inside, ssq = np.broadcast_arrays(inside, ssq)
+                if self._global and self.config.palm_surprise > 0:
+                    # logaddexp(_LOG_TINY, log s_p) is log s_p exactly: the mixture is
+                    # evaluated only inside the neighbourhood
+                    s_p = self.config.palm_surprise
+                    log_s = np.log(s_p)
+                    mix = np.full(inside.shape, log_s)
+                    mix[inside] = np.logaddexp(np.log1p(-s_p) - 0.5 * ssq[inside], log_s)
+                    t = p.log_pf + mix
+                else:
+                    t = np.where(inside, p.log_pf - 0.5 * ssq, _LOG_TINY)
+                terms[i, start : start + size] = t.reshape(-1)
+                start += size
+        return _logaddexp_rows(terms), np.argmax(terms, axis=0)
 
     def _search(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
         """One frame's search. When even the best hand explains the silhouette poorly (the
@@ -1040,10 +1370,10 @@ class RoughTracker:
         count = 0
         # ---- palm candidates ----------------------------------------------------------
         palm_dims = np.arange(5)
-        cands = []
+        grid_axes: list[list[NDArray[np.float64]]] = []
         steps_by_pred = []
         for p in preds:
-            steps = _steps(shape, p.pose, cfg)  # eq. 2.3's D at this prediction
+            steps = self._steps_at(p.pose)  # eq. 2.3's D at this prediction
             steps_by_pred.append(steps)
             centre = self._anchor(p, feats, restart)
             axes = []
@@ -1052,16 +1382,32 @@ class RoughTracker:
                 if k < 2:
                     half = min(half, cfg.translation_steps * steps[k])  # around the anchor
                 axes.append(_grid(centre[k], steps[k], half, *self._limits[k]))
-            mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 5)
-            block = np.tile(p.pose, (len(mesh), 1))
-            block[:, :5] = mesh
-            cands.append(block)
-        palms = np.concatenate(cands)
-        lp_palm, gen = self._log_prior(palms, preds, palm_dims)
-        keep = lp_palm > _LOG_TINY / 2
-        palms, lp_palm, gen = palms[keep], lp_palm[keep], gen[keep]
+            grid_axes.append(axes)
+        # The palm candidates: the 'ij' meshes of these axes, one per prediction, one after
+        # the other. A candidate is its grid point with the finger angles of the prediction
+        # whose grid it is on; grid points and poses are made only for the palms visited.
+        lp_palm, gen = self._grid_log_prior(grid_axes, preds)
+        keep = np.flatnonzero(lp_palm > _LOG_TINY / 2)
+        lp_palm = lp_palm[keep]
         order = np.argsort(-lp_palm)
-        palms, lp_palm, gen = palms[order], lp_palm[order], gen[order]
+        n_palms = len(order)
+        visit = order[: cfg.max_palms + cfg.chunk]  # the most the search below can visit
+        flat, lp_palm, gen = keep[visit], lp_palm[visit], gen[keep[visit]]
+        shapes = [tuple(len(x) for x in axes) for axes in grid_axes]
+        ends = np.cumsum([int(np.prod(sh)) for sh in shapes])
+        starts = ends - [int(np.prod(sh)) for sh in shapes]
+        source = np.searchsorted(ends, flat, side="right")
+        pred_poses = np.array([p.pose for p in preds])
+
+        def palms_at(chunk: slice) -> NDArray[np.float64]:
+            block = pred_poses[source[chunk]]
+            for g in np.unique(source[chunk]):
+                rows = np.flatnonzero(source[chunk] == g)
+                local = np.unravel_index(flat[chunk][rows] - starts[g], shapes[g])
+                for k in range(5):
+                    block[rows, k] = grid_axes[g][k][local[k]]
+            return block
+
         # Visit palms in descending prior (sec. 2.5.3). The likelihood of x_p is bounded by
         # its value at x_p = 0, so once the prior of the next chunk plus that bound falls
         # below the good_palms-th best score found, no later palm can enter the ranking:
@@ -1071,7 +1417,7 @@ class RoughTracker:
         good: list[tuple[NDArray[np.float64], float, float, int, float]] = []
         start = 0
         top = lp_palm[0] if len(lp_palm) else 0.0
-        while start < len(palms) and start < cfg.max_palms:
+        while start < n_palms and start < cfg.max_palms:
             if lp_palm[start] < top + np.log(cfg.prior_floor):
                 break
             if len(good) >= cfg.good_palms:
@@ -1079,7 +1425,9 @@ class RoughTracker:
                 if lp_palm[start] + bound < kth - cfg.palm_margin:
                     break
             chunk = slice(start, start + cfg.chunk)
-            count += self._score_palms(palms[chunk], lp_palm[chunk], gen[chunk], feats, mask, good)
+            count += self._score_palms(
+                palms_at(chunk), lp_palm[chunk], gen[chunk], feats, mask, good
+            )
             start += cfg.chunk
         if self._global:
             # the prediction failed twice: a coarse grid over the palm's whole range of
@@ -1241,13 +1589,13 @@ class RoughTracker:
         rot = palm_rotation(poses[:, 2:5])
         axis = rot[:, :2, 1]
         axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
-        side = (u[None, None, :] - poses[:, 0, None, None]) * axis[:, 0, None, None] + (
-            v[None, :, None] - poses[:, 1, None, None]
-        ) * axis[:, 1, None, None]
-        hand_side = side >= 0
+        # the signed distance along the palm axis is a column term plus a row term
+        across = (u[None, :] - poses[:, 0, None]) * axis[:, 0, None]  # (N, W)
+        down = (v[None, :] - poses[:, 1, None]) * axis[:, 1, None]  # (N, H)
+        hand_side = across[:, None, :] + down[:, :, None] >= 0
         missing = sil[None] & ~model & hand_side
         area = missing.sum(axis=(1, 2)) * step * step
-        near = ndimage.binary_dilation(model, structure=np.ones((1, 3, 3), bool)) & ~model
+        near = _dilate_square(model) & ~model
         contact = (missing & near).sum(axis=(1, 2)) * step
         xu = _mean_length(area, np.maximum(contact, step), shape.palm_length)
         return np.where(np.isfinite(xh), xh, 1e3), xu
@@ -1381,26 +1729,28 @@ class RoughTracker:
         info = np.zeros((len(pts), 3))
         tfrac = np.linspace(0.0, 1.0, 6)
         for ci, m in enumerate(matches):
-            ok = (x_ft[:, ci] <= cfg.max_xft) & (x_fa[:, ci] <= cfg.max_xfa)
-            if m < 3 and ok.any():
+            # the rows that pass (each row's numbers do not depend on the others)
+            sel = np.flatnonzero((x_ft[:, ci] <= cfg.max_xft) & (x_fa[:, ci] <= cfg.max_xfa))
+            if m < 3 and sel.size:
                 # the part beyond the matched joint is hidden: it must lie in the silhouette
-                shift = _pull_back(feature, radius)[0][None] - pts[:, m]
-                seg = pts[:, m:] + shift[:, None]
+                shift = _pull_back(feature, radius)[0][None] - pts[sel, m]
+                seg = pts[sel, m:] + shift[:, None]
                 a, b = seg[:, :-1], seg[:, 1:]
                 sp = (a[:, :, None] + tfrac[None, None, :, None] * (b - a)[:, :, None]).reshape(
-                    len(pts), -1, 2
+                    len(sel), -1, 2
                 )
                 col = np.clip(np.rint(sp[..., 0]).astype(int), 0, mask.shape[1] - 1)
                 row = np.clip(np.rint(sp[..., 1]).astype(int), 0, mask.shape[0] - 1)
-                ok &= 1.0 - mask[row, col].mean(axis=1) <= cfg.max_outside
-            ll = cell_likelihood(x_ft[:, ci], tip_star[owner, :, ci], cfg.sigma_xft)
-            ll = ll + cell_likelihood(x_fa[:, ci], axis_star[owner, :, ci], cfg.sigma_xfa)
-            ll = np.where(ok, ll, -np.inf)
-            better = ll > best
-            best = np.where(better, ll, best)
-            info[better, 0] = x_ft[better, ci]
-            info[better, 1] = x_fa[better, ci]
-            info[better, 2] = m
+                sel = sel[1.0 - mask[row, col].mean(axis=1) <= cfg.max_outside]
+            own = owner[sel]
+            ll = cell_likelihood(x_ft[sel, ci], tip_star[own, :, ci], cfg.sigma_xft)
+            ll = ll + cell_likelihood(x_fa[sel, ci], axis_star[own, :, ci], cfg.sigma_xfa)
+            better = ll > best[sel]
+            idx = sel[better]
+            best[idx] = ll[better]
+            info[idx, 0] = x_ft[idx, ci]
+            info[idx, 1] = x_fa[idx, ci]
+            info[idx, 2] = m
         return best, info
 
     def _score_hidden(self, f, pts3, mask):
@@ -1422,15 +1772,37 @@ class RoughTracker:
         palm that passes to ``good`` and returns how many palms were rendered."""
         cfg = self.config
         stars = _xp_stars(cfg)
-        ok = self._reach(batch, feats)
-        xp = np.full(len(batch), np.inf)
-        if ok.any():
-            xp[ok] = palm_overhang(self.shape, batch[ok], mask, cfg.palm_step_px)
+        # each palm's reach test and x_p depend on that palm alone (and on the frame): the
+        # searches of one frame share them
+        keys = [p.tobytes() for p in batch]
+        todo = [i for i, k in enumerate(keys) if k not in self._palm_memo]
+        if todo:
+            fresh = batch[todo]
+            reach = self._reach(fresh, feats)
+            value = np.full(len(todo), np.inf)
+            if reach.any():
+                value[reach] = palm_overhang(self.shape, fresh[reach], mask, cfg.palm_step_px)
+            for i, r, x in zip(todo, reach.tolist(), value.tolist(), strict=True):
+                self._palm_memo[keys[i]] = (r, x)
+        known = [self._palm_memo[k] for k in keys]
+        ok = np.array([r for r, _ in known], bool)
+        xp = np.array([x for _, x in known], float)
         lik = cell_likelihood(np.where(np.isfinite(xp), xp, 1e3), stars, cfg.sigma_xp)
         for i in np.flatnonzero(xp <= cfg.max_xp):
             lp_i = float(log_prior[i])
             good.append((batch[i], lp_i, float(xp[i]), int(gen[i]), lp_i + lik[i]))
         return int(ok.sum())
+
+    def _steps_at(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:func:`_steps` at ``pose`` (read-only), computed once per pose and frame: the
+        searches of one frame (wider, global, relaxed) start from the same predictions."""
+        key = pose.tobytes()
+        steps = self._steps_memo.get(key)
+        if steps is None:
+            steps = _steps(self.shape, pose, self.config)
+            steps.flags.writeable = False
+            self._steps_memo[key] = steps
+        return steps
 
     def _anchor(self, pred: _Prediction, feats: Features, restart: bool) -> NDArray[np.float64]:
         """The centre of a prediction's palm grid: the prediction, with the wrist moved from
@@ -1449,8 +1821,40 @@ class RoughTracker:
 
     def _hands(self, palms, gen, preds, steps_by_pred, feats: Features, mask):
         """Finger candidates for every palm at once, the assignment of sec. 2.6.2 with its
-        repair per palm, and the whole-hand candidates (pose, log lik, scores, assignment,
-        parent)."""
+        repair per palm, and the whole-hand candidates (palm index, pose, log lik, scores,
+        assignment), with the number of finger candidates scored.
+
+        A palm's finger search depends on the palm, its prediction and the thresholds
+        alone (and on the frame), so it is done once per frame (:meth:`_hands_of`); the
+        count is the one of scoring every requested (finger, feature) pair for all palms.
+        """
+        cfg = self.config
+        limits = repr((cfg.max_xft, cfg.max_xfa, cfg.max_outside, cfg.max_xo)).encode()
+        keys = [
+            palms[p].tobytes() + preds[g].pose.tobytes() + steps_by_pred[g].tobytes() + limits
+            for p, g in enumerate(gen)
+        ]
+        todo = [p for p, k in enumerate(keys) if k not in self._hand_memo]
+        if todo:
+            fresh = self._hands_of(
+                palms[todo], [gen[p] for p in todo], preds, steps_by_pred, feats, mask
+            )
+            for p, found in zip(todo, fresh, strict=True):
+                self._hand_memo[keys[p]] = found
+        hands = []
+        requested: set[tuple[int, int]] = set()
+        sizes = np.zeros(5, np.int64)
+        for p, k in enumerate(keys):
+            entries, pairs, size = self._hand_memo[k]
+            hands += [(p, pose.copy(), lik, dict(sc), assign) for pose, lik, sc, assign in entries]
+            requested |= pairs
+            sizes += size
+        return hands, int(sum(sizes[f] for f, _ in requested))
+
+    def _hands_of(self, palms, gen, preds, steps_by_pred, feats: Features, mask):
+        """The finger search of :meth:`_hands` for every palm at once: per palm, its hands
+        (pose, log lik, scores, assignment), the (finger, feature) pairs it scored and its
+        number of candidates per finger (5,)."""
         cfg, shape = self.config, self.shape
         prot = feats.protrusions
         n_p = len(palms)
@@ -1467,28 +1871,32 @@ class RoughTracker:
             [finger_chain(shape, rot, wrists, f, np.zeros((n_p, 4)))[:, 0, :2] for f in range(5)],
             axis=1,
         )  # (P, 5, 2)
-        count = 0
         cache: dict[tuple[int, int], tuple] = {}
+        requested: list[set[tuple[int, int]]] = [set() for _ in range(n_p)]
 
         def evaluate(f: int, i: int):
-            nonlocal count
             if (f, i) not in cache:
                 params, owner, lprior, _ = grids[f]
                 if i >= 0:
                     ll, info = self._score_featured(
                         pts[f][..., :2], owner, prot[i], ideals[f], mask, float(shape.radii[f, 2])
                     )
-                    sc = [{"x_ft": a, "x_fa": b} for a, b, _ in info]
+
+                    def sc(j: int, info=info) -> dict[str, float]:
+                        return {"x_ft": info[j, 0], "x_fa": info[j, 1]}
                 else:
                     ll, xo = self._score_hidden(f, pts[f], mask)
-                    sc = [{"x_o": float(x)} for x in xo]
-                count += len(params)
+
+                    def sc(j: int, xo=xo) -> dict[str, float]:
+                        return {"x_o": float(xo[j])}
+
                 cache[(f, i)] = (ll + lprior, ll, sc)
             return cache[(f, i)]
 
         owners = [g[1] for g in grids]
 
         def picks_for(p_i: int, f: int, i: int) -> list[_FingerPick]:
+            requested[p_i].add((f, i))
             tot, ll, sc = evaluate(f, i)
             idx = np.flatnonzero(owners[f] == p_i)
             idx = idx[np.isfinite(tot[idx])]
@@ -1496,22 +1904,14 @@ class RoughTracker:
             # the best candidate, then the best ones whose tip lies elsewhere (another
             # explanation of the same image, e.g. folded vs hidden behind a neighbour)
             tips = pts[f][idx, 3, :2]
-            chosen: list[int] = []
-            for n in range(len(idx)):
-                if all(
-                    np.linalg.norm(tips[n] - tips[m]) > cfg.distinct_tip * shape.palm_length
-                    for m in chosen
-                ):
-                    chosen.append(n)
-                    if len(chosen) == cfg.finger_choices:
-                        break
+            chosen = _distinct(tips, cfg.distinct_tip * shape.palm_length, cfg.finger_choices)
             idx = idx[chosen]
             lprior = grids[f][2]
             return [
-                _FingerPick(grids[f][0][j], float(ll[j]), float(lprior[j]), sc[j], i) for j in idx
+                _FingerPick(grids[f][0][j], float(ll[j]), float(lprior[j]), sc(j), i) for j in idx
             ]
 
-        hands = []
+        hands: list[list] = [[] for _ in range(n_p)]
         for p_i in range(n_p):
             picks = self._assign(p_i, bases[p_i], prot, picks_for)
             if picks is None:
@@ -1531,8 +1931,9 @@ class RoughTracker:
                     lik += pk.log_lik
                     scores.update({f"{k}[{f}]": float(v) for k, v in pk.scores.items()})
                     assign.append(pk.feature)
-                hands.append((p_i, pose, lik, scores, tuple(assign)))
-        return hands, count
+                hands[p_i].append((pose, lik, scores, tuple(assign)))
+        sizes = np.stack([np.bincount(owners[f], minlength=n_p) for f in range(5)], axis=1)
+        return list(zip(hands, requested, sizes, strict=True))
 
     @staticmethod
     def _assign(p_i, bases, prot, picks_for):
