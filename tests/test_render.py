@@ -1,14 +1,20 @@
 """The renderer against brute-force point-in-shape references."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from artipose.hand import POSE_SIZE, default_hand, finger_segments, palm_rotation, pose_limits
 from artipose.render import (
+    _MARGIN32,
+    _MARGIN64,
     PALM,
     Window,
+    _halfplane_spans,
+    _render_masks_dense,
     batch_window,
+    palm_window,
     render_labels,
     render_masks,
 )
@@ -144,3 +150,88 @@ def test_labels_agree_with_masks_and_depth_order():
     bent[0, 9:] = np.tile(np.deg2rad([90.0, 0.0, 90.0, 60.0]), 4)
     lab2, _ = render_labels(shape, bent, win)
     assert (lab2 == PALM).sum() < (lab == PALM).sum()
+
+
+# ---------------------------------------------------------------------------------------
+# The span evaluation of render_masks against testing every pixel
+# ---------------------------------------------------------------------------------------
+
+
+def awkward_poses(rng, n, kind, wrist):
+    """Random poses, some at the orientations where projected shapes degenerate: the palm
+    seen edge-on, the palm plane along the view, phalanges along the view."""
+    poses = random_poses(rng, n, wrist=wrist)
+    if kind == 1:
+        poses[:, 3] = np.pi / 2  # psi: the palm edge-on
+    elif kind == 2:
+        poses[:, 3], poses[:, 4] = 0.0, np.pi / 2  # chi: fingers toward the camera
+    elif kind == 3:  # joints at right angles: phalanges along the view
+        poses[:, 5:] = np.round(poses[:, 5:] / (np.pi / 2)) * (np.pi / 2)
+    return poses
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_masks_equal_the_dense_test_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    shape = default_hand(rng.uniform(20.0, 70.0), "left" if seed % 3 == 2 else "right")
+    poses = awkward_poses(rng, 12, seed % 4, wrist=rng.uniform(60.0, 200.0, 2))
+    windows = [batch_window(shape, poses, step=step) for step in (1.0, 1.5, 2.0)]
+    win = windows[0]
+    # an arbitrary crop with a spacing that is no binary fraction
+    windows.append(Window(win.u0 + 3.3, win.v0 - 7.1, win.width // 2, win.height // 2, 1.3))
+    options = [
+        {},
+        {"single": True},
+        {"palm": False},
+        {"fingers": [True, False, True, False, False]},
+        {"forearm": 2.0 * shape.palm_length},
+    ]
+    for w in windows:
+        for kw in options:
+            np.testing.assert_array_equal(
+                render_masks(shape, poses, w, **kw), _render_masks_dense(shape, poses, w, **kw)
+            )
+
+
+@pytest.mark.parametrize("rel", [_MARGIN32, _MARGIN64])
+@pytest.mark.parametrize("seed", range(4))
+def test_halfplane_spans_bound_the_passing_pixels(rel, seed):
+    """Inner spans hold only pixels that pass every constraint by the margin, outer spans
+    every pixel that passes at all; constraints along the rows (a = 0 or tiny) included."""
+    rng = np.random.default_rng(seed)
+    n, m = 20, 9
+    ang = rng.uniform(0, 2 * np.pi, (n, m))
+    a, b = np.cos(ang), np.sin(ang)
+    a[:, 0], b[:, 0] = 0.0, 1.0  # a row constraint
+    a[:, 1], b[:, 1] = 1e-250, -1.0
+    a[:, 2], b[:, 2] = 0.0, 0.0  # degenerate: 0 <= c
+    centre = rng.uniform(10, 60, (n, 1, 2))
+    c = a * centre[..., 0] + b * centre[..., 1] + rng.uniform(2, 25, (n, m))
+    c[:, 2] = 1e-8
+    u = 0.5 + 1.5 * np.arange(50)
+    v = -3.0 + 1.5 * np.arange(45)
+    lo_in, hi_in, lo_out, hi_out = _halfplane_spans(a, b, c, u, v, rel)
+    value = (a[:, :, None, None] * u + b[:, :, None, None] * v[:, None]) - c[..., None, None]
+    mu = rel * (np.abs(a) * np.abs(u).max() + np.abs(b) * np.abs(v).max() + np.abs(c))
+    sure = (value <= -0.5 * mu[..., None, None]).all(axis=1)  # (N, H, W)
+    passes = (value <= 0).all(axis=1)
+    cols = np.arange(len(u))
+    inner = (cols >= lo_in[..., None]) & (cols <= hi_in[..., None])
+    outer = (cols >= lo_out[..., None]) & (cols <= hi_out[..., None])
+    assert not (inner & ~sure).any()
+    assert not (passes & ~outer).any()
+    assert inner.any() and (outer & ~inner).sum() < 0.05 * outer.sum()
+
+
+def test_palm_window_is_the_batch_grid_around_the_plates():
+    rng = np.random.default_rng(3)
+    shape = default_hand(40.0)
+    poses = random_poses(rng, 5, wrist=(120.0, 100.0))
+    for step in (1.0, 1.5, 2.0):
+        full, palm = batch_window(shape, poses, step=step), palm_window(shape, poses, step=step)
+        for x0, y0 in ((full.u0, palm.u0), (full.v0, palm.v0)):
+            assert x0 <= y0 and (y0 - x0) / step == round((y0 - x0) / step)
+        masks = render_masks(shape, poses, palm, fingers=np.zeros(5, bool))
+        assert masks.any()
+        assert not (masks[:, :2].any() or masks[:, -2:].any())
+        assert not (masks[:, :, :2].any() or masks[:, :, -2:].any())

@@ -14,20 +14,45 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from scipy import stats
+from scipy import ndimage, stats
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 from skimage import draw
 
-from artipose.hand import default_hand, finger_chain, open_pose, palm_plate, palm_rotation
+from artipose import rough
+from artipose.hand import (
+    POSE_SIZE,
+    default_hand,
+    finger_chain,
+    open_pose,
+    palm_plate,
+    palm_rotation,
+    pose_limits,
+)
+from artipose.handsim import make_hand_sequence
 from artipose.render import Window
 from artipose.rough import (
+    _LOG_TINY,
+    RoughTracker,
+    TrackConfig,
+    _along,
+    _along_one,
+    _dilate_square,
+    _distinct,
+    _logaddexp_rows,
     _palm_contour,
+    _palm_overhang_dense,
+    _Prediction,
+    _sigmas,
+    _steps,
+    _steps_reference,
     area_rate,
     backtrack,
+    capsule_overhang,
     cell_likelihood,
     finger_log_prior,
     mean_overhang,
+    palm_overhang,
     posterior,
     sample_mask,
     tip_axis_scores,
@@ -804,3 +829,233 @@ def test_sample_mask_outside_is_false():
     assert not sample_mask(mask, Window(10.0, 0.0, 5, 5, 1.0)).any()
     part = sample_mask(mask, Window(-2.0, 8.0, 6, 4, 1.0))
     np.testing.assert_array_equal(part, np.outer([1, 1, 0, 0], [0, 0, 1, 1, 1, 1]).astype(bool))
+
+
+# ---------------------------------------------------------------------------------------
+# The fast evaluations against their plain formulations: the same numbers, bit for bit
+# ---------------------------------------------------------------------------------------
+
+
+def random_hand_poses(rng, n, wrist, kind=0):
+    lim = pose_limits()
+    lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
+    hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
+    poses = rng.uniform(lo, hi, size=(n, POSE_SIZE))
+    poses[:, :2] = np.asarray(wrist) + rng.normal(size=(n, 2)) * 3.0
+    if kind == 1:
+        poses[:, 3] = np.pi / 2  # the palm edge-on
+    elif kind == 2:
+        poses[:, 2:] = np.round(poses[:, 2:] / (np.pi / 2)) * (np.pi / 2)
+    return poses
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_palm_overhang_equals_testing_every_point(seed):
+    rng = np.random.default_rng(seed)
+    sil = np.zeros((120, 160), bool)
+    for _ in range(3):
+        r, c = rng.uniform(30, 90), rng.uniform(40, 120)
+        sil[draw.ellipse(r, c, *rng.uniform(10, 35, 2), shape=sil.shape, rotation=1.0)] = True
+    shape = default_hand(rng.uniform(25.0, 50.0))
+    poses = random_hand_poses(rng, 40, (80.0, 90.0), seed % 3)
+    poses[:, 2:5] *= 0.3 if seed % 2 else 1.0
+    for step in (1.0, 1.5, 2.0):
+        np.testing.assert_array_equal(
+            palm_overhang(shape, poses, sil, step), _palm_overhang_dense(shape, poses, sil, step)
+        )
+
+
+def test_steps_equal_the_one_contour_at_a_time_reference():
+    rng = np.random.default_rng(11)
+    cfg = TrackConfig()
+    for i in range(120):
+        side = "left" if i % 4 == 0 else "right"
+        shape = default_hand(rng.uniform(30, 90), side).with_phalanges(
+            rng.uniform(0.8, 1.2, (5, 3))
+        )
+        pose = random_hand_poses(rng, 1, rng.uniform(0, 300, 2), i % 3)[0]
+        np.testing.assert_array_equal(_steps(shape, pose, cfg), _steps_reference(shape, pose, cfg))
+
+
+def capsule_overhang_plain(start, end, radius, silhouette, near, c_scale, along=16, across=7):
+    """capsule_overhang as one broadcast over (G, S, A, W, 2) points."""
+    d = end - start
+    length = np.linalg.norm(d, axis=-1)
+    unit = d / np.maximum(length, 1e-9)[..., None]
+    normal = np.stack([-unit[..., 1], unit[..., 0]], axis=-1)
+    r = np.asarray(radius, float)[None, :]
+    ext = length + 2 * r
+    sa = (np.arange(along) + 0.5) / along
+    sw = ((np.arange(across) + 0.5) / across) * 2 - 1
+    pos = -r[..., None] + ext[..., None] * sa
+    off = r[..., None] * sw
+    pts = (
+        start[:, :, None, None]
+        + unit[:, :, None, None] * pos[..., None, None]
+        + normal[:, :, None, None] * off[:, :, None, :, None]
+    )
+    weight = (ext / along)[..., None, None] * (2 * r / across)[..., None, None]
+    t = np.clip(pos, 0.0, length[..., None])
+    inside = (pos - t)[..., None] ** 2 + off[:, :, None, :] ** 2 <= (r**2)[..., None, None]
+    prev_a, prev_b = start[:, :-1], end[:, :-1]
+    ab = prev_b - prev_a
+    len2 = np.maximum((ab**2).sum(-1), 1e-12)[:, :, None, None]
+    rel = pts[:, 1:] - prev_a[:, :, None, None]
+    tt = np.clip((rel * ab[:, :, None, None]).sum(-1) / len2, 0.0, 1.0)
+    e = rel - tt[..., None] * ab[:, :, None, None]
+    inside[:, 1:] &= ~((e**2).sum(-1) <= (r[:, :-1] ** 2)[..., None, None])
+    h, w = silhouette.shape
+    col = np.rint(pts[..., 0]).astype(int)
+    row = np.rint(pts[..., 1]).astype(int)
+    inimg = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    colc, rowc = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
+    out = inside & ~(silhouette[rowc, colc] & inimg)
+    touch = inside & near[rowc, colc] & inimg
+    wts = np.broadcast_to(weight, inside.shape)
+    area = (wts * out).sum(axis=(1, 2, 3))
+    contact = (wts * touch).sum(axis=(1, 2, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(area > 0, area / (c_scale * contact), 0.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_capsule_overhang_equals_the_plain_broadcast(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    sil = random_scene(rng)[1]
+    near = ndimage.binary_dilation(sil) & ~sil
+    g = 300
+    start = rng.uniform(-10, 74, (1, 3, 2)) + rng.normal(size=(g, 3, 2)) * 6
+    end = start + rng.normal(size=(g, 3, 2)) * 9
+    start[:, 1:] = end[:, :-1]  # a chain, as the fingers are
+    end[:5, 1] = start[:5, 1]  # degenerate phalanges
+    radius = rng.uniform(2, 6, 3)
+    ref = capsule_overhang_plain(start, end, radius, sil, near, 30.0)
+    for block in (7, 64, 10**6):
+        monkeypatch.setattr(rough, "_BLOCK", block)
+        np.testing.assert_array_equal(capsule_overhang(start, end, radius, sil, near, 30.0), ref)
+
+
+def test_logaddexp_rows_is_the_sequential_reduce():
+    rng = np.random.default_rng(2)
+    for _ in range(60):
+        p, n = rng.integers(1, 9), rng.integers(0, 400)
+        terms = rng.normal(size=(p, n)) * 30 - 20
+        terms[rng.random((p, n)) < rng.random()] = _LOG_TINY
+        terms[:, : n // 4] = terms[:1, : n // 4]  # equal terms
+        np.testing.assert_array_equal(_logaddexp_rows(terms), np.logaddexp.reduce(terms, axis=0))
+
+
+def distinct_loop(points, limit, most):
+    chosen = []
+    for n in range(len(points)):
+        if all(np.linalg.norm(points[n] - points[m]) > limit for m in chosen):
+            chosen.append(n)
+            if len(chosen) == most:
+                break
+    return chosen
+
+
+def test_distinct_is_the_greedy_scan():
+    rng = np.random.default_rng(4)
+    for _ in range(400):
+        n = int(rng.integers(0, 40))
+        pts = rng.normal(size=(n, 2)) * rng.uniform(1, 20)
+        if n > 2:
+            pts[1] = pts[0] + np.array([3.0, 4.0])  # exactly at the limit below
+        limit = 5.0 if rng.random() < 0.5 else rng.uniform(0.5, 15)
+        most = int(rng.integers(0, 4))
+        assert _distinct(pts, limit, most) == distinct_loop(pts, limit, most)
+
+
+def test_along_one_equals_along_on_a_broadcast_polyline():
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        j, g = int(rng.integers(2, 30)), int(rng.integers(1, 20))
+        pts = np.cumsum(rng.normal(size=(j, 2)), axis=0)
+        pts[min(2, j - 1)] = pts[min(1, j - 1)]  # a zero-length segment
+        total = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+        s = rng.uniform(0, 1.1, (g, 1)) * total * np.linspace(0, 1, 12)
+        np.testing.assert_array_equal(
+            _along_one(pts, s), _along(np.broadcast_to(pts, (g, j, 2)), s)
+        )
+
+
+def test_dilate_square_is_binary_dilation():
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        m = rng.random((3, int(rng.integers(1, 25)), int(rng.integers(1, 25)))) < rng.random()
+        ref = ndimage.binary_dilation(m, structure=np.ones((1, 3, 3), bool))
+        np.testing.assert_array_equal(_dilate_square(m), ref)
+
+
+@pytest.mark.parametrize("global_search", [False, True])
+def test_grid_log_prior_equals_the_prior_of_the_mesh(global_search):
+    rng = np.random.default_rng(9)
+    tracker = RoughTracker(TrackConfig())
+    tracker.shape = default_hand(60.0)
+    tracker._sigma = _sigmas(tracker.shape, tracker.config)
+    tracker._global = global_search
+    base = open_pose((150.0, 160.0))
+    preds = []
+    for k in range(5):
+        pose = base.copy()
+        pose[:5] += rng.normal(size=5) * np.array([3.0, 3.0, 0.05, 0.1, 0.1]) * k
+        preds.append(_Prediction(pose, float(np.log(0.2)), k, pose))
+    grids = [
+        [
+            p.pose[k] + rng.uniform(0.5, 3.0) * np.arange(-3, 4) * (0.05 if k >= 2 else 3.0)
+            for k in range(5)
+        ]
+        for p in preds
+    ]
+    lp, gen = tracker._grid_log_prior(grids, preds)
+    mesh = np.concatenate(
+        [np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 5) for axes in grids]
+    )
+    ref_lp, ref_gen = tracker._log_prior(mesh, preds, np.arange(5))
+    np.testing.assert_array_equal(lp, ref_lp)
+    np.testing.assert_array_equal(gen, ref_gen)
+    assert (lp > _LOG_TINY / 2).any() and (global_search or (lp <= _LOG_TINY / 2).any())
+
+
+def test_palm_and_finger_searches_do_not_depend_on_the_batch(monkeypatch):
+    """What the per-frame memos of RoughTracker rely on: a palm's x_p and its finger
+    search come out the same in any batch of palms."""
+    plain_overhang = rough.palm_overhang
+    plain_hands_of = RoughTracker._hands_of
+    checked = {"palms": 0, "hands": 0}
+
+    def overhang(shape, poses, mask, step):
+        batch = plain_overhang(shape, poses, mask, step)
+        for k in range(0, len(poses), 17):
+            np.testing.assert_array_equal(
+                batch[k : k + 1], plain_overhang(shape, poses[k : k + 1], mask, step)
+            )
+        checked["palms"] += 1
+        return batch
+
+    def hands_of(self, palms, gen, preds, steps_by_pred, feats, mask):
+        batch = plain_hands_of(self, palms, gen, preds, steps_by_pred, feats, mask)
+        for p in range(len(palms)):
+            (alone,) = plain_hands_of(
+                self, palms[p : p + 1], gen[p : p + 1], preds, steps_by_pred, feats, mask
+            )
+            entries, pairs, sizes = batch[p]
+            assert alone[1] == pairs
+            np.testing.assert_array_equal(alone[2], sizes)
+            assert len(alone[0]) == len(entries)
+            for (pose_a, lik_a, sc_a, as_a), (pose_b, lik_b, sc_b, as_b) in zip(
+                alone[0], entries, strict=True
+            ):
+                np.testing.assert_array_equal(pose_a, pose_b)
+                assert (lik_a, sc_a, as_a) == (lik_b, sc_b, as_b)
+        checked["hands"] += 1
+        return batch
+
+    monkeypatch.setattr(rough, "palm_overhang", overhang)
+    monkeypatch.setattr(RoughTracker, "_hands_of", hands_of)
+    seq = make_hand_sequence("random", 0, frames=4)
+    tracker = RoughTracker(TrackConfig(beam=2))
+    for mask in seq.masks:
+        tracker.step(mask)
+    assert checked["palms"] > 0 and checked["hands"] > 0

@@ -241,7 +241,7 @@ def _halfplane_spans(
         first: NDArray[np.intp], count: NDArray[np.intp], pad: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Boundary columns (N, P, H) and margins (N, P, 1) of one group."""
-        slot = np.arange(max(int(count.max()), 1))[None]
+        slot = np.arange(max(int(count.max()) if count.size else 0, 1))[None]
         idx = order[rows, np.minimum(first[:, None] + slot, a.shape[1] - 1)]
         valid = slot < count[:, None]
         g0 = np.where(valid, k0[rows, idx], pad)
