@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -133,7 +134,12 @@ class FingerTrack:
     observations: list[FingerObservation | None]
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``lower, upper`` (T, 6) of ``θ1..θ3, r1..r3`` over the regions (NaN without any)."""
+        """``lower, upper`` (T, 6) of ``θ1..θ3, r1..r3`` over the regions (NaN without any);
+        computed once (read-only arrays)."""
+        return self._bounds
+
+    @cached_property
+    def _bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         lay = self.problem.layout
         idx = np.r_[np.arange(lay.theta.start, lay.theta.stop), np.arange(lay.r.start, lay.r.stop)]
         lo = np.full((len(self.regions), 6), np.nan)
@@ -142,6 +148,8 @@ class FingerTrack:
             if regs:
                 lo[k] = np.min([r.lower[idx] for r in regs], axis=0)
                 hi[k] = np.max([r.upper[idx] for r in regs], axis=0)
+        lo.flags.writeable = False
+        hi.flags.writeable = False
         return lo, hi
 
     def counts(self) -> NDArray[np.int64]:
