@@ -27,7 +27,7 @@ from . import ekf
 from .chain import ChainModel
 from .constraints import parse_rules
 from .refine import EKFTrack, SetMemberTrack, run_ekf, run_setmember
-from .setmember import ChainProblem
+from .setmember import ChainProblem, SetMemberConfig
 from .sim import ChainSequence, keyframe_motion, make_sequence, rotation_motion
 
 __all__ = ["EXPERIMENTS", "Experiment", "run_experiment", "lost_frame"]
@@ -438,17 +438,26 @@ def _varied_motion(rng, frames: int, rules=TABLE_51_RULES, theta1=(-1.6, 2.6)) -
     return np.vstack([np.tile(rest, (40, 1)), moving])
 
 
-def run_ellipsoid(seed: int, out: Path | None) -> dict:
-    """Table 5.1, fig. 5.11-5.17: ranges contain the truth and shrink."""
+def run_ellipsoid(
+    seed: int,
+    out: Path | None,
+    frames: int = ELLIPSOID_FRAMES,
+    config: SetMemberConfig | None = None,
+) -> dict:
+    """Table 5.1, fig. 5.11-5.17: ranges contain the truth and shrink.
+
+    ``frames`` (default 800) and ``config`` (the estimator's settings) are for studies of
+    the method; the experiment runs with the defaults.
+    """
     rng = np.random.default_rng(seed)
     model = _model()
     r = np.array([70.0, 60.0, 50.0])
-    theta = _varied_motion(rng, ELLIPSOID_FRAMES)
+    theta = _varied_motion(rng, frames)
     seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
     t0 = time.perf_counter()
-    track = run_setmember(problem, lo, hi, seq.points, progress=out is not None)
+    track = run_setmember(problem, lo, hi, seq.points, config=config, progress=out is not None)
     elapsed = time.perf_counter() - t0
     truth = _truth_states(seq)
     metrics = {"frames": len(theta), "truth": {"r1": 70.0, "r2": 60.0, "r3": 50.0}}

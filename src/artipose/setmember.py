@@ -47,6 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from .chain import ChainModel, StateLayout, _right_jacobian
+from .chaincut import ChainBox, cut_chain_box
 from .ellipsoid import fuse_slab, predict_outer
 from .geometry import (
     matrix_from_quaternion,
@@ -158,6 +159,15 @@ class SetMemberConfig:
     max_regions : int
         Upper bound on the number of regions; beyond it the two most
         overlapping regions are merged into one that contains both.
+    chain_cut : bool
+        2d chains: after the link-by-link update, cut the guides by the whole chain at
+        once with interval arithmetic (:mod:`artipose.chaincut`, beyond the thesis).
+    cut_step : float
+        Initial cell width of that cut along each relative angle, rad.
+    cut_levels : int
+        Refinements of the cut's surviving cells (each halves them along every angle).
+    cut_cells : int
+        Most cells the cut evaluates at once (its cost per frame).
     """
 
     criterion: str = "trace"
@@ -174,6 +184,10 @@ class SetMemberConfig:
     max_regions: int = 8
     merge_ratio: float = 1.25
     scaled: bool = False
+    chain_cut: bool = True
+    cut_step: float = 0.04
+    cut_levels: int = 3
+    cut_cells: int = 20_000
 
 
 @dataclass(frozen=True)
@@ -1157,6 +1171,7 @@ def update_regions(
     if region.joints is None:
         region = _with(region, joints=_initial_joints(problem, region, points))
     regions = [region]
+    cut = config.chain_cut and problem.model.space == "2d"
     for ip in range(config.passes):
         for item in items:
             nxt: list[Region] = []
@@ -1174,12 +1189,82 @@ def update_regions(
                 r = _fuse_constraints(problem, st, reg, config)
                 r = None if r is None else _fuse_guides(st, r, config)
             r = None if r is None else _tighten_guides(st, r)
+            if r is not None and cut and ip == config.passes - 1:
+                r = _chain_cut(problem, st, r, points, config)
             if r is not None:
                 nxt.append(r)
         regions = nxt
         if not regions:
             return []
     return regions
+
+
+def _chain_cut(
+    problem: ChainProblem,
+    st: _Static,
+    region: Region,
+    points: ArrayLike,
+    config: SetMemberConfig,
+) -> Region | None:
+    """The region's guides cut by the whole 2d chain at once (:func:`cut_chain_box`).
+
+    Only guaranteed cuts are made: the result contains every state of the region that
+    is consistent with this frame's points and the constraints on the angles alone.
+    """
+    model, lay = problem.model, problem.layout
+    n = model.links
+    lo, hi = region.lower, region.upper
+    star = np.r_[lay.theta.start, np.arange(lay.size, lay.size + n - 1)]
+    if model.root == "fixed":
+        root_lo = root_hi = float(model.root_position[0])
+    else:
+        root_lo, root_hi = float(lo[lay.t.start]), float(hi[lay.t.start])
+    box = ChainBox(
+        theta_lo=lo[lay.theta],
+        theta_hi=hi[lay.theta],
+        star_lo=lo[star],
+        star_hi=hi[star],
+        r_lo=lo[lay.r],
+        r_hi=hi[lay.r],
+        root_lo=root_lo,
+        root_hi=root_hi,
+        u_lo=None if region.joints is None else region.joints[:, 0, 0],
+        u_hi=None if region.joints is None else region.joints[:, 0, 1],
+    )
+    rows, b = _angle_only_rows(problem)
+    observed = np.asarray(points, dtype=float).reshape(n + 1, model.image_dim)[:, 0]
+    out = cut_chain_box(
+        box,
+        observed,
+        problem.observation_bound,
+        rows,
+        b,
+        step=config.cut_step,
+        levels=config.cut_levels,
+        max_cells=config.cut_cells,
+        max_per_axis=max(1, round(config.cut_cells ** (1.0 / n) / 2)),
+    )
+    if out is None:
+        return None
+    lower, upper = lo.copy(), hi.copy()
+    lower[lay.theta], upper[lay.theta] = out.theta_lo, out.theta_hi
+    lower[star], upper[star] = out.star_lo, out.star_hi
+    lower[lay.r], upper[lay.r] = out.r_lo, out.r_hi
+    if model.root != "fixed":
+        lower[lay.t.start], upper[lay.t.start] = out.root_lo, out.root_hi
+    if np.any(lower > upper) or np.any(out.u_lo > out.u_hi):
+        return None
+    joints = np.stack([out.u_lo, out.u_hi], axis=-1)[:, None, :]
+    cut = _tighten_guides(st, _with(region, lower=lower, upper=upper, joints=joints))
+    cut = None if cut is None else _fuse_guides(st, cut, config)
+    return None if cut is None else _tighten_guides(st, cut)
+
+
+def _angle_only_rows(problem: ChainProblem) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The constraint rows ``φ^T x <= b`` that involve the relative angles only."""
+    th = problem.layout.theta
+    only = ~np.any(np.delete(problem.phi, np.arange(th.start, th.stop), axis=1) != 0, axis=1)
+    return problem.phi[only][:, th], problem.b[only]
 
 
 # --------------------------------------------------------------------------- several regions
