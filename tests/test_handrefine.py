@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from artipose.hand import default_hand, finger_planes, hand_points
+from artipose.handfit import FitConfig
 from artipose.handrefine import (
     HandRefineConfig,
     contains_truth,
@@ -103,16 +104,16 @@ def test_refinement_keeps_the_truth_when_stage_one_is_right(scenario):
     assert np.allclose(ref.initial_lengths[..., 0], 0.75 * track.shape.lengths)
 
 
-def test_refined_pose_moves_angles_only_into_their_bounds():
-    """The refined pose differs from stage 1's only in the flexion angles, each now inside
-    its bound, and never farther from a truth that lies within the bound."""
+def test_clip_pose_moves_angles_only_into_their_bounds():
+    """Clipping changes a pose only in the flexion angles, each now inside its bound, and
+    never moves one farther from a truth that lies within the bound."""
     seq = make_hand_sequence("finger-bend", 1, frames=6)
     track = _known_track(seq, range(seq.frames))
     ref = refine_hand(track)
     rng = np.random.default_rng(0)
     for k in range(seq.frames):
         rough = seq.poses[k] + rng.uniform(-0.6, 0.6, 25) * (np.arange(25) >= 5)
-        refined = ref.refined_pose(k, rough)
+        refined = ref.clip_pose(k, rough)
         changed = np.flatnonzero(refined != rough)
         flex = {5 + 4 * f + a for f in range(5) for a in (0, 2, 3)}
         assert set(changed) <= flex
@@ -124,6 +125,34 @@ def test_refined_pose_moves_angles_only_into_their_bounds():
                 assert lo[k, j] - 1e-12 <= refined[i] <= hi[k, j] + 1e-12
                 if lo[k, j] <= truth[j] <= hi[k, j]:
                     assert abs(refined[i] - truth[j]) <= abs(rough[i] - truth[j]) + 1e-12
+
+
+def test_refined_pose_is_the_clipped_point_estimate():
+    """The refined pose is stage 1's palm with the point estimate's finger angles, clipped
+    to the bounds; without the fit it is stage 1's pose clipped. Without smoothing, a
+    finger with no matched protrusion keeps stage 1's angles exactly."""
+    seq = make_hand_sequence("sudden-occlusion", 2, frames=12)
+    track = _known_track(seq, range(seq.frames))
+    ref = refine_hand(track, config=HandRefineConfig(fit=FitConfig(smoothing=0.0)))
+    plain = refine_hand(track, config=HandRefineConfig(fit=None))
+    assert plain.angles is None and ref.angles.shape == (seq.frames, 20)
+    moved = 0
+    for k in range(seq.frames):
+        pose = track.frames[k].hypotheses[0].pose
+        est = pose.copy()
+        est[5:] = ref.angles[k]
+        assert np.array_equal(ref.refined_pose(k, pose), ref.clip_pose(k, est))
+        assert np.array_equal(ref.refined_pose(k, pose)[:5], pose[:5])
+        assert np.array_equal(plain.refined_pose(k, pose), plain.clip_pose(k, pose))
+        for f, ft in enumerate(ref.fingers):
+            o = ft.observations[k]
+            if o is None or not o.joint:
+                assert np.array_equal(ref.angles[k, 4 * f : 4 * f + 4], pose[5 + 4 * f : 9 + 4 * f])
+            else:
+                moved += not np.allclose(
+                    ref.angles[k, 4 * f : 4 * f + 4], pose[5 + 4 * f : 9 + 4 * f]
+                )
+    assert moved > 0
 
 
 def test_finger_truth_and_planes_agree_with_the_model():

@@ -83,8 +83,13 @@ def test_metrics_compare_rough_and_refined_against_the_truth(result, sequence):
     inside = (final[..., 0] <= true) & (true <= final[..., 1])
     assert m["lengths"]["contained_fraction"] == pytest.approx(inside.mean())
     assert np.allclose(m["lengths"]["true_px"], true)
-    # clipping stage 1's angles into bounds that hold the truth never moves them away
-    assert m["refined"]["mean_flexion_error_deg"] <= m["rough"]["mean_flexion_error_deg"] + 1e-9
+    # the refined angles are a fit from stage 1's (not stage 1's clipped), so a short
+    # opening where stage 1 is already close may lose a little; it never loses much
+    # (the improvement is measured over the scenarios by `python -m artipose.pipeline`)
+    assert m["refined"]["mean_flexion_error_deg"] <= m["rough"]["mean_flexion_error_deg"] + 0.5
+    assert (
+        m["refined"]["mean_joint_angle_error_deg"] <= m["rough"]["mean_joint_angle_error_deg"] + 0.5
+    )
 
 
 def test_keypoints_csv_has_every_frame_and_keypoint(result):

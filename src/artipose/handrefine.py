@@ -27,6 +27,13 @@ Observations of a frame, from stage 1's chosen hypothesis and its silhouette fea
 Constraints (joint ranges, the DIP-PIP coupling, phalanx length ratios, each with its
 tolerance) are text rules per finger (:func:`artipose.skeletons.finger_rules`, a file a
 user can edit). The initial lengths are stage 1's hand ``± length_spread``.
+
+The refined pose (:meth:`HandRefinement.refined_pose`): the same observations give each
+finger a point estimate of its flexions and abduction (:mod:`artipose.handfit`: a robust
+least-squares fit per frame from stage 1's angles, the DIP-PIP coupling as a soft prior,
+then a temporal smoother over the track; a finger without an observation keeps stage 1's
+angles); each flexion is then clipped to its guaranteed bound, which never moves it away
+from a truth inside the bound.
 """
 
 from __future__ import annotations
@@ -42,7 +49,8 @@ from scipy.spatial.transform import Rotation
 from .chain import ChainModel
 from .constraints import parse_rules
 from .geometry import matrix_from_quaternion
-from .hand import FINGERS, HandShape, finger_planes, hand_points, pose_limits
+from .hand import FINGERS, HandShape, finger_planes, hand_points, palm_rotation, pose_limits
+from .handfit import FitConfig, FitProblem, fit_fingers, smooth_angles
 from .rough import FrameResult, Track
 from .setmember import (
     ChainProblem,
@@ -62,10 +70,13 @@ __all__ = [
     "HandRefinement",
     "finger_observations",
     "finger_truth",
+    "fit_problem",
+    "fit_track",
     "refine_hand",
 ]
 
 ANGLE_INDEX = (0, 2, 3)  # of a finger's four pose angles: the three flexions
+FIT_INDEX = (0, 2, 3, 1)  # the fit's four angles (handfit): the flexions, the abduction
 PARAMETERS = ("theta1", "theta2", "theta3", "r1", "r2", "r3")
 
 
@@ -95,6 +106,9 @@ class HandRefineConfig:
     root_change : float
         Max motion of a base joint per frame, P (wrist motion plus the palm's turn).
     setmember : SetMemberConfig
+    fit : FitConfig or None
+        The point estimate of the refined pose (:mod:`artipose.handfit`); None: stage 1's
+        angles, clipped to the bounds.
     """
 
     root_bound: float = 0.12
@@ -106,6 +120,7 @@ class HandRefineConfig:
     rotation_change: float = 0.12
     root_change: float = 0.2
     setmember: SetMemberConfig = field(default_factory=SetMemberConfig)
+    fit: FitConfig | None = field(default_factory=FitConfig)
 
 
 @dataclass(frozen=True)
@@ -158,12 +173,15 @@ class FingerTrack:
 
 @dataclass(frozen=True)
 class HandRefinement:
-    """Stage 2 of a whole track: one :class:`FingerTrack` per finger, and the initial
-    length intervals ``initial_lengths`` (5, 3, 2) px."""
+    """Stage 2 of a whole track: one :class:`FingerTrack` per finger, the initial length
+    intervals ``initial_lengths`` (5, 3, 2) px, stage 1's ``shape`` and ``angles`` (T, 20)
+    the point estimate of the 20 finger angles (rad, :mod:`artipose.handfit`; NaN rows
+    where stage 1 has no pose; None without the fit)."""
 
     fingers: tuple[FingerTrack, ...]
     initial_lengths: NDArray[np.float64]
     shape: HandShape
+    angles: NDArray[np.float64] | None = None
 
     def final_lengths(self) -> NDArray[np.float64]:
         """(5, 3, 2) lower and upper bound of every phalanx length at the last frame."""
@@ -176,10 +194,20 @@ class HandRefinement:
         return out
 
     def refined_pose(self, k: int, pose: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Stage 1's pose (25,) at frame ``k`` with each flexion angle clipped to its bound.
+        """The refined pose (25,) at frame ``k``: ``pose`` (stage 1's, (25,)) with the finger
+        angles of the point estimate :attr:`angles` where it has them, then each flexion
+        clipped to its bound (:meth:`clip_pose`)."""
+        out = np.array(pose, dtype=float)
+        if self.angles is not None and 0 <= k < len(self.angles):
+            est = self.angles[k]
+            out[5:] = np.where(np.isfinite(est), est, out[5:])
+        return self.clip_pose(k, out)
+
+    def clip_pose(self, k: int, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``pose`` (25,) at frame ``k`` with each flexion angle clipped to its bound.
 
         The bounds hold every angle consistent with the observations and constraints, so
-        the clipped angle is never farther from a contained truth than stage 1's own.
+        the clipped angle is never farther from a contained truth than the given one.
         """
         out = np.array(pose, dtype=float)
         for f, ft in enumerate(self.fingers):
@@ -372,7 +400,95 @@ def refine_hand(
         FingerTrack(name, problems[f], frames, regions[f], observations[f])
         for f, name in enumerate(FINGERS)
     )
-    return HandRefinement(fingers, init, shape)
+    angles = None if config.fit is None else fit_track(track, observations, config.fit)
+    return HandRefinement(fingers, init, shape, angles)
+
+
+def _path_pose(track: Track, k: int) -> NDArray[np.float64] | None:
+    """Stage 1's pose (25,) at frame ``k`` on its smoothed path, None without one."""
+    fr = track.frames[k]
+    j = track.best[k]
+    if not fr.hypotheses or not 0 <= j < len(fr.hypotheses):
+        return None
+    return fr.hypotheses[j].pose
+
+
+def fit_problem(
+    shape: HandShape,
+    pose: NDArray[np.float64],
+    observations: Sequence[FingerObservation | None],
+) -> tuple[FitProblem, NDArray[np.int64]]:
+    """The :class:`artipose.handfit.FitProblem` of one frame: one row per finger whose
+    observation fixes a joint, from stage 1's ``pose`` (25,) on the hand ``shape``; and
+    the fingers (R,) of the rows."""
+    lim = pose_limits()
+    mirror = np.diag([-1.0, 1.0, 1.0]) if shape.side == "left" else np.eye(3)
+    rot = palm_rotation(pose[2:5]) @ mirror
+    base = hand_points(shape, pose)[:, 0, :2]
+    fingers = np.array([f for f, o in enumerate(observations) if o is not None and o.joint], int)
+    rows: dict[str, list] = {k: [] for k in ("end", "normal", "offset", "has_line")}
+    for f in fingers:
+        o = observations[f]
+        line = o.lines[2] if len(o.lines) > 2 else None
+        rows["end"].append(o.points[o.joint])
+        rows["normal"].append((0.0, 0.0) if line is None else line.normal)
+        rows["offset"].append(0.0 if line is None else line.offset)
+        rows["has_line"].append(line is not None)
+    idx = 5 + 4 * fingers[:, None] + np.array(FIT_INDEX)
+    n = len(fingers)
+    problem = FitProblem(
+        base=base[fingers],
+        frame=(rot @ shape.finger_frames[fingers])[:, :2],
+        lengths=shape.lengths[fingers],
+        joint=np.array([observations[f].joint for f in fingers], int),
+        end=np.array(rows["end"], float).reshape(n, 2),
+        normal=np.array(rows["normal"], float).reshape(n, 2),
+        offset=np.array(rows["offset"], float),
+        has_line=np.array(rows["has_line"], bool),
+        prior=np.asarray(pose, float)[idx],
+        coupled=fingers > 0,
+        lower=lim[idx, 0],
+        upper=lim[idx, 1],
+        palm=np.full(n, shape.palm_length),
+    )
+    return problem, fingers
+
+
+def fit_track(
+    track: Track,
+    observations: Sequence[Sequence[FingerObservation | None]],
+    config: FitConfig,
+) -> NDArray[np.float64]:
+    """(T, 20) the point estimate of every finger angle (rad) along stage 1's smoothed
+    path: per frame, the fingers with an observation (``observations[f][k]``) fitted by
+    :func:`artipose.handfit.fit_fingers` from stage 1's pose, the others at stage 1's
+    angles, then :func:`artipose.handfit.smooth_angles`; NaN rows where the path has no
+    pose."""
+    T = len(track.frames)
+    out = np.full((T, 20), np.nan)
+    parts, where = [], []
+    for k in range(T):
+        pose = _path_pose(track, k)
+        if pose is None:
+            continue
+        out[k] = pose[5:]
+        if _chosen(track, k) is None:
+            continue
+        problem, fingers = fit_problem(track.shape, pose, [obs[k] for obs in observations])
+        if len(fingers):
+            parts.append(problem)
+            where.extend((k, f) for f in fingers)
+    if parts:
+        stacked = FitProblem(
+            **{
+                name: np.concatenate([getattr(p, name) for p in parts])
+                for name in FitProblem.__dataclass_fields__
+            }
+        )
+        x = fit_fingers(stacked, config)
+        ks, fs = np.array(where).T
+        out[ks[:, None], 4 * fs[:, None] + np.array(FIT_INDEX)] = x[:, :4]
+    return smooth_angles(out, config.smoothing)
 
 
 def _start(

@@ -4,9 +4,11 @@ stage 2 (:mod:`artipose.handrefine`) on one sequence — the ``artipose run`` jo
 Data flow: frames -> silhouettes -> features -> beam of rough poses and the smoothed
 best path (stage 1, written to ``DIR/stage1``) -> per finger, the observations that the
 path's correspondences fix (base joint, matched protrusion end, axis line) -> guaranteed
-bounds on the phalanx lengths and flexion angles -> the refined pose (stage 1's angles
-clipped to their bounds, lengths at the middle of their final bounds) -> keypoints in
-2-D and 3-D with a depth range -> files in ``DIR``:
+bounds on the phalanx lengths and flexion angles -> the refined pose (stage 1's palm; each
+observed finger's flexions and abduction fitted to its protrusion's end and axis
+(:mod:`artipose.handfit`) and smoothed over time, the flexions clipped to their bounds;
+lengths at the middle of their final bounds) -> keypoints in 2-D and 3-D with a depth
+range -> files in ``DIR``:
 
 * ``refined.json``: per finger the initial and final length bounds (px), per frame the
   bounds of the three flexion angles (rad) and the lengths, the number of regions (the
@@ -466,7 +468,8 @@ def _report(
         figures=figures,
         notes=(base.notes + " " if base.notes else "")
         + "Stage 2 bounds: one band per region (depth-flip hypotheses); the estimate is "
-        "stage 1's angle clipped to its bound.",
+        "the finger's fit to its protrusion (from stage 1's angles, smoothed over time) "
+        "clipped to its bound.",
     )
     write_report(out / "report.html", report)
 
