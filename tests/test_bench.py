@@ -22,6 +22,8 @@ def test_bench_writes_table_and_json(tmp_path, capsys):
     assert [r["name"] for r in data["results"]] == [
         "ellipsoid-one-region",
         "ellipsoid-multi-region",
+        "ellipsoid-cut-one-region",
+        "ellipsoid-cut-multi-region",
         "ekf-beam1",
         "ekf-beam4-mirror",
     ]
@@ -30,7 +32,7 @@ def test_bench_writes_table_and_json(tmp_path, capsys):
         assert r["best_seconds"] == min(r["seconds"]) > 0
         assert r["frames_per_second"] == pytest.approx(12 / r["best_seconds"])
         assert r["counts"]["max"] >= 1
-    assert data["results"][2]["counts"]["max"] == 1  # beam 1: a single hypothesis
+    assert data["results"][4]["counts"]["max"] == 1  # beam 1: a single hypothesis
 
 
 def test_bench_one_region_motion_keeps_one_region():

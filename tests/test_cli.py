@@ -166,6 +166,21 @@ def test_refine_gaps_and_criterion(tmp_path, capsys):
     assert est["config"]["criterion"] == "det"
 
 
+def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path):
+    """--chain-cut: the final length bounds still hold the truth, the setting is in
+    estimate.json, and it is refused with the EKF."""
+    model, obs = CHAIN3 / "model.toml", CHAIN3 / "observations.csv"
+    out = tmp_path / "cut"
+    assert refine(model, obs, out, "--method", "ellipsoid", "--chain-cut", "--quiet") == 0
+    est = json.loads((out / "estimate.json").read_text())
+    assert est["config"]["chain_cut"] is True
+    true = truth(est["frames"][-1]["frame"])
+    final = est["frames"][-1]["regions"]
+    for s in ("r1", "r2", "r3"):
+        assert min(r["lower"][s] for r in final) <= true[s] <= max(r["upper"][s] for r in final)
+    assert refine(model, obs, tmp_path / "ekf", "--method", "ekf", "--chain-cut") != 0
+
+
 @pytest.mark.parametrize("method", ["ellipsoid", "ekf"])
 def test_refine_arm3d(tmp_path, method):
     """The 3d example (free root, orientation estimated), its first frames, both methods."""

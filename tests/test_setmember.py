@@ -34,6 +34,7 @@ from artipose.refine import SetMemberTrack, run_setmember
 from artipose.setmember import (
     ChainProblem,
     Region,
+    SetMemberConfig,
     initial_region,
     predict_region,
     region_contains_point,
@@ -206,13 +207,15 @@ def assert_spd(shape: np.ndarray) -> None:
     root=st.sampled_from(["fixed", "free"]),
     missing=st.sampled_from([0.0, 0.15]),
     gaps=st.sampled_from([0.0, 0.2]),
+    cut=st.booleans(),
 )
-def test_truth_stays_in_some_region(seed, links, root, missing, gaps):
+def test_truth_stays_in_some_region(seed, links, root, missing, gaps, cut):
     problem, lower, upper, points, truth, keep = random_case(
         seed, links, root, 40, missing=missing, gaps=gaps
     )
     frames = np.flatnonzero(keep)
-    track = run_setmember(problem, lower, upper, points[frames], frames=frames)
+    config = SetMemberConfig(chain_cut=cut)
+    track = run_setmember(problem, lower, upper, points[frames], frames=frames, config=config)
     inside = track.contains(truth[frames])
     assert inside.all(), f"truth lost in frames {frames[~inside].tolist()}"
     for regs in track.regions:
@@ -439,8 +442,8 @@ def _observed_within(problem, X, points):
     return np.all(np.where(mask[None], err <= problem.observation_bound, True), axis=(1, 2))
 
 
-def _check_update(problem, pred, points, rng, n=30000):
-    regions = update_regions(problem, pred, points)
+def _check_update(problem, pred, points, rng, n=30000, config=None):
+    regions = update_regions(problem, pred, points, config)
     X = sample_region(problem, pred, rng, n, rounds=8)
     X = X[_observed_within(problem, X, points) & satisfies(problem, X)]
     covered = np.zeros(len(X), dtype=bool)
@@ -482,9 +485,10 @@ def _predicted_around(theta, rng):
     return problem, x0, predict_region(problem, region)
 
 
+@pytest.mark.parametrize("cut", [False, True])
 @pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize("theta", [(1.45, 0.9, 0.8), (1.45, 1.1, 0.6), (0.05, 0.03, 0.03)])
-def test_update_near_parallel_link(seed, theta):
+def test_update_near_parallel_link(seed, theta, cut):
     """Link 3 (or every link) nearly parallel to the image: the observation band is curved and
     two-sided in θ* (the depth flip). Brute force over the predicted region: every state whose
     observation is within ±3 px of the observed one stays in some returned region."""
@@ -495,7 +499,8 @@ def test_update_near_parallel_link(seed, theta):
     x1[lay.theta] += rng.uniform(-0.1, 0.1, 3)
     clean = problem.model.observe_points(x1, lay)
     points = clean + rng.uniform(-2.999, 2.999, clean.shape)
-    X, covered, regions = _check_update(problem, pred, points, rng, 200_000)
+    config = SetMemberConfig(chain_cut=cut)
+    X, covered, regions = _check_update(problem, pred, points, rng, 200_000, config)
     assert len(X) >= 30
     assert covered.all(), f"{np.count_nonzero(~covered)} of {len(X)} consistent states lost"
     if satisfies(problem, x1[None])[0] and contains_many(problem, pred, x1[None])[0]:
@@ -508,8 +513,9 @@ def test_update_near_parallel_link(seed, theta):
     theta=st.sampled_from(
         [(1.45, 0.9, 0.8), (1.45, 1.1, 0.6), (0.05, 0.03, 0.03), (0.5, 0.6, 0.7)]
     ),
+    cut=st.booleans(),
 )
-def test_update_keeps_state_at_the_edge_of_the_bound(seed, theta):
+def test_update_keeps_state_at_the_edge_of_the_bound(seed, theta, cut):
     """The worst case of the band: a state of the predicted region (many near its boundary)
     observed with every error at ±0.9999 of the bound must stay in some returned region."""
     rng = np.random.default_rng(seed)
@@ -521,7 +527,7 @@ def test_update_keeps_state_at_the_edge_of_the_bound(seed, theta):
     for x in X[rng.permutation(len(X))[:20]]:
         h = problem.model.observe_points(x, lay)
         e = rng.choice([-1.0, 1.0], h.shape) * 0.9999 * problem.observation_bound
-        regions = update_regions(problem, pred, h + e)
+        regions = update_regions(problem, pred, h + e, SetMemberConfig(chain_cut=cut))
         assert any(region_contains_point(problem, r, x) for r in regions), (x, e.ravel())
 
 

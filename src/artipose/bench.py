@@ -90,7 +90,7 @@ class BenchResult:
     seconds : list of float
         Wall time of every timed run (warm-up excluded), s.
     target : float
-        Target frames per second.
+        Target frames per second (0: none).
     counts : dict
         ``max`` and ``mean`` regions (ellipsoid) or hypotheses (EKF) per frame.
     """
@@ -154,7 +154,9 @@ def _varied_motion(
     )  # fmt: skip
 
 
-def _ellipsoid_workload(frames: int, motion: Callable, rng: np.random.Generator):
+def _ellipsoid_workload(
+    frames: int, motion: Callable, rng: np.random.Generator, chain_cut: bool = False
+):
     model = ChainModel(3, "2d", "fixed")
     lay = model.layout(False)
     cons = parse_rules(TABLE_51_RULES, lay.names)
@@ -165,7 +167,7 @@ def _ellipsoid_workload(frames: int, motion: Callable, rng: np.random.Generator)
     hw = np.zeros(lay.size)
     hw[lay.theta], hw[lay.r] = 0.1, 20.0
     shift = rng.uniform(-0.5, 0.5, lay.size) * hw
-    config = SetMemberConfig(compensate=True)
+    config = SetMemberConfig(compensate=True, chain_cut=chain_cut)
 
     def run(n: int):
         track = run_setmember(problem, x0 - hw + shift, x0 + hw + shift, seq.points[:n],
@@ -222,6 +224,15 @@ def run_benchmarks(
         "ellipsoid-multi-region": (
             lambda: _ellipsoid_workload(frames, _varied_motion, rng),
             ELLIPSOID_TARGET,
+        ),
+        # the experiments' setting: the whole-chain cut on (no target: it buys accuracy)
+        "ellipsoid-cut-one-region": (
+            lambda: _ellipsoid_workload(frames, _one_region_motion, rng, chain_cut=True),
+            0.0,
+        ),
+        "ellipsoid-cut-multi-region": (
+            lambda: _ellipsoid_workload(frames, _varied_motion, rng, chain_cut=True),
+            0.0,
         ),
         "ekf-beam1": (
             lambda: _ekf_workload(frames, ekf.EKFConfig(beam=1, mirror=False), rng),
@@ -439,15 +450,18 @@ def _threads_note() -> str:
 
 def _table(results: list[BenchResult]) -> str:
     head = (
-        f"{'workload':<24} {'frames/s':>10} {'target':>9}  {'status':<7} "
+        f"{'workload':<26} {'frames/s':>10} {'target':>9}  {'status':<7} "
         f"{'best s':>8}  counts per frame (max / mean)"
     )
     lines = [head, "-" * len(head)]
     for r in results:
         what = "regions" if r.name.startswith("ellipsoid") else "hypotheses"
         ok = "ok" if r.frames_per_second >= r.target else "below"
+        goal = ">= " + format(r.target, ",.0f")
+        if r.target <= 0:
+            ok, goal = "-", "none"
         lines.append(
-            f"{r.name:<24} {r.frames_per_second:>10.1f} {'>= ' + format(r.target, ',.0f'):>9}  "
+            f"{r.name:<26} {r.frames_per_second:>10.1f} {goal:>9}  "
             f"{ok:<7} {r.best:>8.3f}  {what} {r.counts['max']} / {r.counts['mean']:.2f}"
         )
     return "\n".join(lines)

@@ -136,6 +136,8 @@ def _refine(args: argparse.Namespace) -> int:
         raise CLIError("--criterion applies to --method ellipsoid only")
     if method == "ellipsoid" and args.beam is not None:
         raise CLIError("--beam applies to --method ekf only")
+    if method == "ekf" and args.chain_cut:
+        raise CLIError("--chain-cut applies to --method ellipsoid only")
     model_path, obs_path = os.fspath(args.model), os.fspath(args.observations)
     spec = load_model(model_path)  # the model first: its errors come before the data's
     obs = load_observations(obs_path, spec)
@@ -184,9 +186,7 @@ def _refine_ellipsoid(args, spec, model, obs):
         root_change=spec.root_change_bound,
         rotation_change=spec.rotation_change_bound,
     )
-    config = (
-        SetMemberConfig() if args.criterion is None else SetMemberConfig(criterion=args.criterion)
-    )
+    config = SetMemberConfig(criterion=args.criterion or "trace", chain_cut=args.chain_cut)
     lower, upper = spec.initial_bounds()
     try:  # the estimator's own check of the initial region (load_model checked it by LP)
         setmember.initial_region(problem, lower, upper, None, config)
@@ -199,7 +199,7 @@ def _refine_ellipsoid(args, spec, model, obs):
     elapsed = time.perf_counter() - t0
 
     estimate = track.to_json()
-    estimate["config"] = {"criterion": config.criterion}
+    estimate["config"] = {"criterion": config.criterion, "chain_cut": config.chain_cut}
     if model.space == "3d":  # ω is relative to each region's orientation quaternion
         for frame, regions in zip(estimate["frames"], track.regions, strict=True):
             for item, region in zip(frame["regions"], regions, strict=True):
@@ -691,6 +691,12 @@ def _parser() -> argparse.ArgumentParser:
         choices=("trace", "det"),
         default=None,
         help="ellipsoid only: fuse slabs by minimum trace (default) or determinant",
+    )
+    refine.add_argument(
+        "--chain-cut",
+        action="store_true",
+        help="ellipsoid, 2d chains: also cut the bounds by the whole chain each frame "
+        "(tighter, about ten times slower)",
     )
     refine.add_argument(
         "--beam",

@@ -58,6 +58,7 @@ TABLE_51_RULES = (
     "50 <= r2 <= 70",
     "40 <= r3 <= 60",
 )
+ESTIMATOR = SetMemberConfig(chain_cut=True)  # the guided ellipsoids of every experiment
 OBSERVATION_BOUND = 3.0  # px, table 5.1
 ANGLE_CHANGE = 0.1  # rad per frame, the bound the ellipsoid method assumes
 ELLIPSOID_FRAMES = 800  # frames of varied motion (table 5.1 and the two sizes)
@@ -388,7 +389,7 @@ def run_static(seed: int, out: Path | None) -> dict:
     seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq_u, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
-    strack = run_setmember(problem, lo, hi, seq_u.points)
+    strack = run_setmember(problem, lo, hi, seq_u.points, config=ESTIMATOR)
     slo, shi = strack.bounds()
     j = problem.layout.r.start + 2
     truth_u = _truth_states(seq_u)
@@ -446,8 +447,8 @@ def run_ellipsoid(
 ) -> dict:
     """Table 5.1, fig. 5.11-5.17: ranges contain the truth and shrink.
 
-    ``frames`` (default 800) and ``config`` (the estimator's settings) are for studies of
-    the method; the experiment runs with the defaults.
+    ``frames`` (default 800) and ``config`` (the estimator's settings, default
+    :data:`ESTIMATOR`) are for studies of the method; the experiment runs with the defaults.
     """
     rng = np.random.default_rng(seed)
     model = _model()
@@ -457,6 +458,7 @@ def run_ellipsoid(
     lo, hi = _initial_box(seq, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
     t0 = time.perf_counter()
+    config = ESTIMATOR if config is None else config
     track = run_setmember(problem, lo, hi, seq.points, config=config, progress=out is not None)
     elapsed = time.perf_counter() - t0
     truth = _truth_states(seq)
@@ -495,7 +497,7 @@ def run_multi_candidate(seed: int, out: Path | None) -> dict:
     seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
-    track = run_setmember(problem, lo, hi, seq.points)
+    track = run_setmember(problem, lo, hi, seq.points, config=ESTIMATOR)
     truth = _truth_states(seq)
     metrics = {"frames": len(theta)} | _ellipsoid_summary(track, truth, problem.layout)
     metrics["regions_per_frame"] = [int(c) for c in track.counts()]
@@ -519,7 +521,7 @@ def run_sizes(seed: int, out: Path | None) -> dict:
     objects = {}
     for name, r in (("object1", [65.0, 55.0, 45.0]), ("object2", [75.0, 65.0, 55.0])):
         seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
-        track = run_setmember(problem, lo, hi, seq.points)
+        track = run_setmember(problem, lo, hi, seq.points, config=ESTIMATOR)
         truth = _truth_states(seq)
         summary = _ellipsoid_summary(track, truth, lay)
         summary["truth"] = dict(zip(("r1", "r2", "r3"), r, strict=True))
@@ -607,7 +609,7 @@ def run_ekf_vs_ellipsoid(seed: int, out: Path | None) -> dict:
     seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq_u, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
-    strack = run_setmember(problem, lo, hi, seq_u.points)
+    strack = run_setmember(problem, lo, hi, seq_u.points, config=ESTIMATOR)
     struth = _truth_states(seq_u)
     summary = _ellipsoid_summary(strack, struth, problem.layout)
     metrics = {

@@ -162,6 +162,8 @@ class SetMemberConfig:
     chain_cut : bool
         2d chains: after the link-by-link update, cut the guides by the whole chain at
         once with interval arithmetic (:mod:`artipose.chaincut`, beyond the thesis).
+        Tighter bounds (the ``ellipsoid`` experiment's r3 half-width 4.2 -> 2.1 px) at
+        about ten times the cost per frame; off by default, on in the experiments.
     cut_step : float
         Initial cell width of that cut along each relative angle, rad.
     cut_levels : int
@@ -184,7 +186,7 @@ class SetMemberConfig:
     max_regions: int = 8
     merge_ratio: float = 1.25
     scaled: bool = False
-    chain_cut: bool = True
+    chain_cut: bool = False
     cut_step: float = 0.04
     cut_levels: int = 3
     cut_cells: int = 20_000
