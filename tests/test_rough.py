@@ -1059,3 +1059,74 @@ def test_palm_and_finger_searches_do_not_depend_on_the_batch(monkeypatch):
     for mask in seq.masks:
         tracker.step(mask)
     assert checked["palms"] > 0 and checked["hands"] > 0
+
+
+def test_whole_hand_scores_do_not_depend_on_the_batch():
+    """x_h and x_u of a pose are the same scored alone and in a batch whose render window
+    is larger, and x_u counts the silhouette uncovered on the hand's side of the wrist
+    line over the whole frame (the definition, on the full image grid)."""
+    from artipose.render import image_window, render_masks
+
+    shape = default_hand(60.0)
+    truth = open_pose((160.0, 190.0))
+    truth[5 + 4 * 2 + 0] = 0.8  # a bent middle finger
+    mask = render_masks(shape, truth, image_window(320, 240), forearm=60.0)[0]
+    tracker = RoughTracker(TrackConfig())
+    tracker.shape = shape
+    away = truth.copy()
+    away[0] += 45.0  # half the silhouette lies outside this pose's own window
+    turned = truth.copy()
+    turned[2] += 0.5
+    tilted = truth.copy()
+    tilted[3] += 0.9
+    poses = np.array([away, turned, tilted, truth])
+    xh_batch, xu_batch = tracker._whole_hand(poses, mask)
+    for k in range(len(poses)):
+        xh_one, xu_one = tracker._whole_hand(poses[k : k + 1], mask)
+        assert xh_one[0] == xh_batch[k]
+        assert xu_one[0] == xu_batch[k]
+    # the definition on the whole image's grid of spacing hand_step_px
+    step = int(tracker.config.hand_step_px)
+    win = image_window(320, 240, step)
+    sil = sample_mask(mask, win)
+    u, v = win.points()
+    model = render_masks(shape, poses, win, single=True)
+    axis = palm_rotation(poses[:, 2:5])[:, :2, 1]
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    side = (u[None, None, :] - poses[:, 0, None, None]) * axis[:, 0, None, None] + (
+        v[None, :, None] - poses[:, 1, None, None]
+    ) * axis[:, 1, None, None] >= 0
+    missing = sil[None] & ~model & side
+    near = ndimage.binary_dilation(model, structure=np.ones((1, 3, 3), bool)) & ~model
+    area = missing.sum(axis=(1, 2)) * step * step
+    contact = np.maximum((missing & near).sum(axis=(1, 2)) * step, step)
+    np.testing.assert_allclose(xu_batch, area / (60.0 * contact), rtol=1e-12)
+    assert xu_batch[0] > 0.3 and xu_batch[3] < 0.05
+
+
+def test_prediction_carries_no_velocity_for_a_finger_hidden_at_both_frames():
+    """Linear prediction (sec. 2.5.3): h1 + momentum (h1 - h2) for every parameter, except
+    the angles of a finger with no feature in both h1 and h2 (its velocity was never
+    measured: hidden_momentum); a finger that folded out of sight between them keeps it."""
+    from artipose.rough import Hypothesis
+
+    cfg = TrackConfig()
+    tracker = RoughTracker(cfg)
+    tracker.shape = default_hand(60.0)
+    tracker._sigma = _sigmas(tracker.shape, cfg)
+    h2_pose = open_pose((150.0, 160.0))
+    h1_pose = h2_pose.copy()
+    h1_pose[:5] += [1.0, -1.0, 0.02, 0.03, -0.02]
+    h1_pose[5:] += 0.1  # every finger angle moved 0.1 rad
+    # finger 2 hidden at both frames, finger 3 only at the later one
+    h2 = Hypothesis(h2_pose, 1.0, None, {}, (0, 1, -1, 2, 3))
+    h1 = Hypothesis(h1_pose, 1.0, 0, {}, (0, 1, -1, -1, 3))
+    tracker._history = [(h2,), (h1,)]
+    (pred,) = tracker._predictions()
+    expected = h1_pose + cfg.momentum * (h1_pose - h2_pose)
+    expected[13:17] = h1_pose[13:17] + cfg.hidden_momentum * (h1_pose - h2_pose)[13:17]
+    lim = pose_limits()
+    np.testing.assert_allclose(pred.pose, np.clip(expected, lim[:, 0], lim[:, 1]))
+    assert cfg.hidden_momentum == 0.0
+    np.testing.assert_array_equal(pred.pose[13:17], np.clip(h1_pose[13:17], *lim[13:17].T))
+    assert not np.allclose(pred.pose[17:21], h1_pose[17:21])  # finger 3 keeps its velocity

@@ -21,7 +21,8 @@ prediction when a wrist was found; the ideal score ``x_p*`` of eq. 2.8 is taken 
 across the cell with the value a full quantisation step produces, instead of rendering the
 neighbours; on the first frame the finger lengths are measured from the stretched fingers.
 Additions (beyond the thesis, each documented where it is): the whole-hand agreement
-``x_h``/``x_u``, a flat share in each finger's prior, a damped prediction, a wider and
+``x_h``/``x_u``, a flat share in each finger's prior, a damped prediction (with no
+velocity carried for a finger hidden at both frames it is measured from), a wider and
 then a global palm search when the best hand fits badly, and a beam that keeps every
 plausible lineage's best continuation.
 """
@@ -143,6 +144,7 @@ class TrackConfig:
     reach_margin: float = 0.15
     surprise: float = 0.02  # weight of the flat part of a finger's prior
     momentum: float = 0.7  # share of the last velocity in the linear prediction
+    hidden_momentum: float = 0.0  # ... for a finger without a feature (see _momenta)
     distinct_tip: float = 0.3  # C: finger alternatives differ at least this at the tip
     surprise_samples: int = 6  # flexion values over the whole range added to each grid
     lineage_floor: float = 1e-3  # a lineage keeps its best child while this plausible
@@ -1082,6 +1084,10 @@ class RoughTracker:
         self._global = False  # inside the global palm search after that
         self._near_for: NDArray[np.bool_] | None = None  # the frame _near_map belongs to
         self._near_map: NDArray[np.bool_] | None = None
+        # the silhouette's grid points of the frame _sil_points belong to (_whole_hand)
+        self._sil_points_for: NDArray[np.bool_] | None = None
+        self._sil_points_step: float | None = None
+        self._sil_points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._axis_ratio: float | None = None  # _palm_axis_ratio of the base hand, once
         self._steps_memo: dict[bytes, NDArray[np.float64]] = {}  # _steps per pose, per frame
         # per frame: reach test and x_p per palm pose, finger search per palm (see _hands)
@@ -1215,8 +1221,9 @@ class RoughTracker:
                     continue  # the palm at k-1 is not in the neighbourhood of k-2
                 # (fingers may jump: their prior keeps a flat part, see finger_log_prior)
                 # linear prediction (sec. 2.5.3), the velocity damped by ``momentum`` so that
-                # parameters the image does not show (a hidden finger) do not run away
-                pred = h1.pose + cfg.momentum * (h1.pose - h2.pose)
+                # parameters the image does not show do not run away, and not carried at
+                # all for a finger hidden in both hypotheses (see _momenta)
+                pred = h1.pose + self._momenta(h1, h2) * (h1.pose - h2.pose)
                 pred = np.clip(pred, self._limits[:, 0], self._limits[:, 1])
                 lp = float(np.log(h1.posterior) + np.log(h2.posterior))
                 out.append(_Prediction(pred, lp, j, h1.pose))
@@ -1239,6 +1246,21 @@ class RoughTracker:
         kept = kept[: cfg.max_predictions]
         total = np.logaddexp.reduce([p.log_pf for p in kept])
         return [replace(p, log_pf=p.log_pf - total) for p in kept]
+
+    def _momenta(self, h1: Hypothesis, h2: Hypothesis) -> NDArray[np.float64]:
+        """Share of the velocity ``h1 - h2`` (25,) in the linear prediction:
+        ``momentum``, and ``hidden_momentum`` for the angles of a finger that had no
+        feature in either ``h1`` or ``h2`` (beyond the thesis: folded into the palm's
+        silhouette a finger's flexion is not seen, so a velocity between two such
+        estimates was not measured, and carried on it would take the finger to the end
+        of its range; a velocity with one end seen, as a finger folding out of sight,
+        is kept)."""
+        cfg = self.config
+        out = np.full(POSE_SIZE, cfg.momentum)
+        for f, (i, j) in enumerate(zip(h1.assignment, h2.assignment, strict=True)):
+            if i < 0 and j < 0:
+                out[5 + 4 * f : 9 + 4 * f] = cfg.hidden_momentum
+        return out
 
     def _log_prior(
         self, poses: NDArray[np.float64], preds: list[_Prediction], dims: NDArray[np.int64]
@@ -1576,9 +1598,11 @@ class RoughTracker:
         """Whole-hand agreement (beyond the thesis): the mean overhang length of the whole
         rendered hand ``x_h`` (eq. 2.5 applied to palm and fingers together) and the mean
         *underhang* length ``x_u`` — the same measure with model and silhouette swapped,
-        counted on the hand's side of the wrist line only, so the arm does not count. A
-        palm too narrow for the silhouette (a wrong rotation about the arm axis) leaves
-        silhouette uncovered, which no part score of sec. 2.6 sees."""
+        counted on the hand's side of the wrist line only, so the arm does not count, and
+        over the whole frame, so that a pose's score does not depend on the other poses
+        scored with it (their common render window). A palm too narrow for the
+        silhouette (a wrong rotation about the arm axis) leaves silhouette uncovered,
+        which no part score of sec. 2.6 sees."""
         cfg, shape = self.config, self.shape
         step = cfg.hand_step_px
         win = batch_window(shape, poses, step=step)
@@ -1594,11 +1618,38 @@ class RoughTracker:
         down = (v[None, :] - poses[:, 1, None]) * axis[:, 1, None]  # (N, H)
         hand_side = across[:, None, :] + down[:, :, None] >= 0
         missing = sil[None] & ~model & hand_side
-        area = missing.sum(axis=(1, 2)) * step * step
+        # The missing area counts every silhouette point of the frame on the hand's side,
+        # not only those inside this batch's window (which grows with the other poses of
+        # the batch): all of the silhouette's points on the hand side minus those the
+        # model covers (the model lies inside the window). The grid is the same
+        # (multiples of ``step``) and so is the side test, term for term.
+        su, sv = self._silhouette_points(mask, step)
+        side_all = (
+            (su[None, :] - poses[:, 0, None]) * axis[:, 0, None]
+            + (sv[None, :] - poses[:, 1, None]) * axis[:, 1, None]
+        ) >= 0
+        covered = (sil[None] & model & hand_side).sum(axis=(1, 2))
+        area = (side_all.sum(axis=1) - covered) * step * step
         near = _dilate_square(model) & ~model
         contact = (missing & near).sum(axis=(1, 2)) * step
         xu = _mean_length(area, np.maximum(contact, step), shape.palm_length)
         return np.where(np.isfinite(xh), xh, 1e3), xu
+
+    def _silhouette_points(
+        self, mask: NDArray[np.bool_], step: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Coordinates ``u``, ``v`` (K,) px of the points of the whole frame's grid of
+        spacing ``step`` (multiples of ``step``, the grid of every
+        :func:`~artipose.render.batch_window`) that :func:`sample_mask` reads inside the
+        silhouette; cached per frame."""
+        if self._sil_points_for is not mask or self._sil_points_step != step:
+            h, w = mask.shape
+            win = Window(0.0, 0.0, int(np.ceil(w / step)) + 1, int(np.ceil(h / step)) + 1, step)
+            rows, cols = np.nonzero(sample_mask(mask, win))
+            u, v = win.points()
+            self._sil_points_for, self._sil_points_step = mask, float(step)
+            self._sil_points = (u[cols], v[rows])
+        return self._sil_points
 
     def _reach(self, palms: NDArray[np.float64], feats: Features) -> NDArray[np.bool_]:
         """Sec. 2.6.1: every protrusion (its tip and axis) inside the projected reach disks."""
