@@ -34,6 +34,7 @@ __all__ = [
 
 _CRITERIA = ("trace", "det")
 _MIN_HALF_WIDTH = 1e-6  # floor of c / sqrt(G): thinner slabs are widened to it (SPEC §7.1)
+_EPS = float(np.finfo(float).eps)  # machine epsilon of float64
 
 
 @dataclass(frozen=True)
@@ -254,7 +255,7 @@ def fuse_slab(
     c = max(c, _MIN_HALF_WIDTH)
     n = center.shape[0]
     if criterion == "trace":
-        mu = float(np.trace(shape))
+        mu = float(shape.trace())
         gamma = float(u @ u)
         lam = min_trace_lambda(1.0, mu, gamma, eps, c)
     else:
@@ -262,9 +263,9 @@ def fuse_slab(
     k = lam / (1.0 + lam)
     z = 1.0 + lam * c * c - k * eps * eps
     # round outwards: the rank-one downdate loses about n ε λ of relative accuracy
-    z *= 1.0 + 4.0 * n * np.finfo(float).eps * (1.0 + lam)
+    z *= 1.0 + 4.0 * n * _EPS * (1.0 + lam)
     new_center = center + (k * eps) * u
-    new_shape = z * (shape - k * np.outer(u, u))
+    new_shape = z * (shape - k * (u[:, None] * u[None, :]))
     return SlabFusion(new_center, 0.5 * (new_shape + new_shape.T), lam / G, False)
 
 

@@ -49,19 +49,16 @@ def propagate(
         return Box(lo, hi)
     pos = a > 0
     neg = a < 0
-    nz = pos | neg
-    safe_a = np.where(nz, a, 1.0)
-    for _ in range(max_sweeps):
+    safe_a = np.where(pos | neg, a, 1.0)
+    b_col = b[:, None]
+    for _ in range(max_sweeps):  # array methods rather than np.max etc.: these are small
         mins = np.where(pos, a * lo, np.where(neg, a * hi, 0.0))  # (K, k)
-        total = mins.sum(axis=1, keepdims=True)
-        slack = b[:, None] - (total - mins)  # bound on a_kj z_j
+        slack = b_col - (mins.sum(axis=1, keepdims=True) - mins)  # bound on a_kj z_j
         bound = slack / safe_a
-        new_hi = np.min(np.where(pos, bound, np.inf), axis=0)
-        new_lo = np.max(np.where(neg, bound, -np.inf), axis=0)
-        nlo = np.maximum(lo, new_lo)
-        nhi = np.minimum(hi, new_hi)
-        change = max(float(np.max(nlo - lo)), float(np.max(hi - nhi)))
+        nlo = np.maximum(lo, np.where(neg, bound, -np.inf).max(axis=0))
+        nhi = np.minimum(hi, np.where(pos, bound, np.inf).min(axis=0))
+        change = max((nlo - lo).max(), (hi - nhi).max())
         lo, hi = nlo, nhi
-        if change <= tol or np.any(lo > hi + tol):
+        if change <= tol or (lo > hi + tol).any():
             break
     return Box(lo, hi)
