@@ -275,6 +275,13 @@ class ChainProblem:
         return self.layout.names + tuple(f"theta_star{i}" for i in range(2, n + 1))
 
 
+def _close(a: NDArray[np.float64], b: NDArray[np.float64], atol: float = 1e-6) -> bool:
+    """``np.allclose(a, b, rtol=0, atol=atol)`` (equal infinities are close; NaN never is),
+    without its per-call overhead on these short vectors."""
+    with np.errstate(invalid="ignore"):  # inf - inf: NaN, and a == b decides
+        return bool(((a == b) | (np.abs(a - b) <= atol)).all())
+
+
 def _with(region: Region, **changes) -> Region:
     """``dataclasses.replace`` for :class:`Region`, without its per-call introspection."""
     return Region(
@@ -369,7 +376,7 @@ def region_contains_point(
     st = _static(problem)
     z = st.G @ x
     scale = np.maximum(1.0, np.abs(z))
-    if np.any(z < region.lower - tol * scale) or np.any(z > region.upper + tol * scale):
+    if (z < region.lower - tol * scale).any() or (z > region.upper + tol * scale).any():
         return False
     d = x - region.center
     try:
@@ -385,7 +392,7 @@ def _tighten_guides(st: _Static, region: Region) -> Region | None:
     half = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", st.G, region.shape, st.G), 0.0))
     lo = np.maximum(region.lower, c - half)
     hi = np.minimum(region.upper, c + half)
-    if np.any(lo > hi):
+    if (lo > hi).any():
         return None
     box = propagate(lo, hi, st.z_rows, st.z_b)
     if box.empty:
@@ -479,7 +486,7 @@ def initial_region(
     upper = np.asarray(upper, dtype=float)
     if lower.shape != (st.n,) or upper.shape != (st.n,):
         raise ValueError(f"expected initial bounds of shape ({st.n},), got {lower.shape}")
-    if np.any(lower > upper):
+    if (lower > upper).any():
         raise ValueError("initial lower bound above upper bound")
     half = 0.5 * (upper - lower)
     half = np.maximum(half, 1e-9 * np.maximum(1.0, np.abs(upper)))
@@ -611,7 +618,7 @@ def _sample_mode(
     half = np.sqrt(Saa.diagonal())
     lo = np.maximum(glo[:a], cT[:a] - half)
     hi = np.minimum(ghi[:a], cT[:a] + half)
-    if np.any(lo > hi):
+    if (lo > hi).any():
         return None
     result = None
     for _level in range(config.refine_levels + 1):
@@ -676,7 +683,7 @@ def _sample_mode(
         flo = alpha[idx].min(axis=0) - spacing
         fhi = alpha[idx].max(axis=0) + spacing
         nlo, nhi = np.maximum(lo, flo), np.minimum(hi, fhi)
-        if np.all(nhi - nlo >= 0.999 * (hi - lo)):
+        if (nhi - nlo >= 0.999 * (hi - lo)).all():
             break  # no narrowing possible
         lo, hi = nlo, nhi
     return result
@@ -696,10 +703,10 @@ def _envelope_1d(v: NDArray[np.float64], idx: NDArray[np.intp]):
     interior = np.zeros(n, dtype=bool)
     interior[1:-1] = adjacent[:-1] & adjacent[1:]
     isolated = slack == 0.0
-    fill = np.max(slack, axis=-1, keepdims=True)
+    fill = slack.max(axis=-1, keepdims=True)
     slack = np.where(isolated & (fill > 0), fill, slack)  # no neighbour: the largest slope seen
     slack = np.where(interior, 0.5 * slack, slack)
-    return np.min(v - slack, axis=-1), np.max(v + slack, axis=-1)
+    return (v - slack).min(axis=-1), (v + slack).max(axis=-1)
 
 
 def _envelopes(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.bool_]):
@@ -740,11 +747,11 @@ def _envelope_rows(v: NDArray[np.float64], gi: NDArray[np.intp]):
             slack = np.maximum(slack, local[:, back])
             border |= ~(has_next & has_prev)[back]
     isolated = slack == 0.0
-    some = np.any(isolated, axis=1) & np.any(~isolated, axis=1)
-    fill = np.max(slack, axis=1, keepdims=True)
+    some = isolated.any(axis=1) & (~isolated).any(axis=1)
+    fill = slack.max(axis=1, keepdims=True)
     slack = np.where(isolated & some[:, None], fill, slack)  # no neighbour: the largest slope
     slack = np.where(border, slack, 0.5 * slack)
-    return np.min(v - slack, axis=1), np.max(v + slack, axis=1)
+    return (v - slack).min(axis=1), (v + slack).max(axis=1)
 
 
 def _envelope(
@@ -788,9 +795,9 @@ def _linearisation_point(
         # η ← c + S m (y - h(η) - m^T (c - η)) / (m^T S m)   (IEKF with zero noise, eq. D.6)
         innov = y - eta[a] * g - float(m @ (cT - eta))
         new = cT + Sm * (innov / den)
-        if not np.all(np.isfinite(new)):
+        if not np.isfinite(new).all():
             break
-        done = np.max(np.abs(new - eta)) < 1e-10
+        done = np.abs(new - eta).max() < 1e-10
         eta = new
         if done:
             break
@@ -899,7 +906,7 @@ def _apply_mode_observation(
             )
         else:
             eta = _linearisation_point(model, region, k, cT, S, y, config.linearise_iterations)
-            if not np.all(np.isfinite(eta)):
+            if not np.isfinite(eta).all():
                 eta = cT
         # signed errors to the linearised plane at both ends of every sample's r-interval
         # (eq. 5.23), the r-interval itself and the link's image component, widened together
@@ -926,7 +933,7 @@ def _apply_mode_observation(
         upper = r.upper.copy()
         lower[zi] = np.maximum(lower[zi], np.concatenate([a_lo, [env_lo[2]]]))
         upper[zi] = np.minimum(upper[zi], np.concatenate([a_hi, [env_hi[3]]]))
-        if np.any(lower > upper):
+        if (lower > upper).any():
             continue
         r = _tighten_guides(st, _with(r, lower=lower, upper=upper))
         if r is None:
@@ -1077,7 +1084,7 @@ def _apply_item(problem, st, region, item, config) -> list[Region]:
         zi = st.mode_z[link - 1]
         now = np.concatenate([region.lower[zi], region.upper[zi]])
         for done, old in region.applied:
-            if _same_item(done, item) and np.allclose(now, old, rtol=0.0, atol=1e-6):
+            if _same_item(done, item) and _close(now, old):
                 return [region]
         out = _apply_mode_observation(problem, st, region, link, k, y, dy, config)
         return [
@@ -1094,7 +1101,7 @@ def _apply_item(problem, st, region, item, config) -> list[Region]:
 
         now = state(region)
         for done, old in region.applied:
-            if _same_item(done, item) and np.allclose(now, old, rtol=0.0, atol=1e-6):
+            if _same_item(done, item) and _close(now, old):
                 return [region]  # nothing it depends on changed since it was fused
         out = _apply_item_now(problem, st, region, item, config)
         return [_with(r, applied=r.applied + ((item, state(r)),)) for r in out]
@@ -1284,7 +1291,7 @@ def _ellipsoid_inside(inner: Region, outer: Region) -> bool:
 
 def _region_inside(inner: Region, outer: Region) -> bool:
     """Sufficient test of ``inner ⊂ outer`` (ellipsoid and guides both, sec. 5.6 rule 1)."""
-    if np.any(inner.lower < outer.lower - 1e-12) or np.any(inner.upper > outer.upper + 1e-12):
+    if (inner.lower < outer.lower - 1e-12).any() or (inner.upper > outer.upper + 1e-12).any():
         return False
     return _ellipsoid_inside(inner, outer)
 
