@@ -15,20 +15,9 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_sudden_occlusion_is_never_lost_with_a_beam_of_five(seed):
-    seq = make_hand_sequence("sudden-occlusion", seed)
-    tracker = RoughTracker(TrackConfig(beam=5))
-    for mask in seq.masks:
-        tracker.step(mask)
-    metrics = evaluate_track(tracker.result(), truth_json(seq), beam=5)
-    assert metrics["smoothed"]["lost_frames"] == 0
-    assert metrics["smoothed"]["mean_keypoint_error_rel"] <= 0.15
-    assert metrics["smoothed"]["estimated_frames"] == len(seq.masks)
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_finger_bend_is_never_lost_with_a_beam_of_five(seed):
-    seq = make_hand_sequence("finger-bend", seed)
+@pytest.mark.parametrize("scenario", ["sudden-occlusion", "finger-bend"])
+def test_scenario_is_never_lost_with_a_beam_of_five(scenario, seed):
+    seq = make_hand_sequence(scenario, seed)
     tracker = RoughTracker(TrackConfig(beam=5))
     for mask in seq.masks:
         tracker.step(mask)

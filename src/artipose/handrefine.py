@@ -333,12 +333,17 @@ def finger_observations(
 
 
 # ----------------------------------------------------------------------------- the run
-def _chosen(track: Track, k: int):
+def _on_path(track: Track, k: int):
+    """Stage 1's hypothesis at frame ``k`` on its smoothed path, None without one."""
     j = track.best[k]
     fr = track.frames[k]
-    if j < 0 or j >= len(fr.hypotheses) or fr.status not in ("ok", "initialised"):
-        return None
-    return fr.hypotheses[j]
+    return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None
+
+
+def _chosen(track: Track, k: int):
+    """:func:`_on_path` where the frame was tracked (not coasted or lost)."""
+    ok = track.frames[k].status in ("ok", "initialised")
+    return _on_path(track, k) if ok else None
 
 
 def refine_hand(
@@ -404,15 +409,6 @@ def refine_hand(
     return HandRefinement(fingers, init, shape, angles)
 
 
-def _path_pose(track: Track, k: int) -> NDArray[np.float64] | None:
-    """Stage 1's pose (25,) at frame ``k`` on its smoothed path, None without one."""
-    fr = track.frames[k]
-    j = track.best[k]
-    if not fr.hypotheses or not 0 <= j < len(fr.hypotheses):
-        return None
-    return fr.hypotheses[j].pose
-
-
 def fit_problem(
     shape: HandShape,
     pose: NDArray[np.float64],
@@ -468,9 +464,10 @@ def fit_track(
     out = np.full((T, 20), np.nan)
     parts, where = [], []
     for k in range(T):
-        pose = _path_pose(track, k)
-        if pose is None:
+        hyp = _on_path(track, k)
+        if hyp is None:
             continue
+        pose = hyp.pose
         out[k] = pose[5:]
         if _chosen(track, k) is None:
             continue

@@ -688,6 +688,14 @@ def _finger_axes(shape: HandShape, pose: NDArray[np.float64], finger: int):
     return frame, pts
 
 
+def _clamp_steps(steps: NDArray[np.float64], cfg: TrackConfig) -> NDArray[np.float64]:
+    """The quantisation steps (25,) of eq. 2.3 held within ``[min_step, max_step]``
+    (fingers) and ``[min_palm_step, max_palm_step]`` (the palm's orientation)."""
+    upper = np.r_[np.inf, np.inf, np.full(3, cfg.max_palm_step), np.full(20, cfg.max_step)]
+    lower = np.r_[0.0, 0.0, np.full(3, cfg.min_palm_step), np.full(20, cfg.min_step)]
+    return np.clip(steps, lower, upper)
+
+
 def _steps(shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig) -> NDArray[np.float64]:
     """Adaptive quantisation steps (25,) at ``pose`` (eq. 2.3): ``S_c / D`` capped.
 
@@ -742,9 +750,7 @@ def _steps(shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig) -> NDA
         base = 5 + 4 * f
         steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
         steps[base + 1] = s_c / max(d_abd, 1e-9)
-    upper = np.r_[np.inf, np.inf, np.full(3, cfg.max_palm_step), np.full(20, cfg.max_step)]
-    lower = np.r_[0.0, 0.0, np.full(3, cfg.min_palm_step), np.full(20, cfg.min_step)]
-    return np.clip(steps, lower, upper)
+    return _clamp_steps(steps, cfg)
 
 
 def _normal_speed(
@@ -826,9 +832,7 @@ def _steps_reference(
         base = 5 + 4 * f
         steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
         steps[base + 1] = s_c / max(d_abd, 1e-9)
-    upper = np.r_[np.inf, np.inf, np.full(3, cfg.max_palm_step), np.full(20, cfg.max_step)]
-    lower = np.r_[0.0, 0.0, np.full(3, cfg.min_palm_step), np.full(20, cfg.min_step)]
-    return np.clip(steps, lower, upper)
+    return _clamp_steps(steps, cfg)
 
 
 def _sigmas(shape: HandShape, cfg: TrackConfig) -> NDArray[np.float64]:

@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from .chain import ChainModel, StateLayout, _right_jacobian
-from .chaincut import ChainBox, cut_chain_box
+from .chaincut import ChainBox, cos_range, cut_chain_box
 from .ellipsoid import fuse_slab, predict_outer
 from .geometry import (
     matrix_from_quaternion,
@@ -319,6 +319,8 @@ class _Static:
     modes: tuple[NDArray[np.float64], ...]  # per link: (a+1, n) mode map (ω, θ*_i, r_i)
     mode_z: tuple[NDArray[np.intp], ...]  # per link: indices of the mode in z
     angle_dim: int
+    angle_rows: NDArray[np.float64]  # (K'', links) the constraint rows on the angles alone
+    angle_b: NDArray[np.float64]  # (K'',) ... over θ, and their bounds
 
 
 def _static(problem: ChainProblem) -> _Static:
@@ -364,7 +366,10 @@ def _derive(problem: ChainProblem) -> _Static:
         zi.append(lay.r.start + i - 1)
         modes.append(T)
         mode_z.append(np.asarray(zi))
-    return _Static(n, G, z_rows, z_b, W, widen, tuple(modes), tuple(mode_z), a)
+    th = np.arange(lay.theta.start, lay.theta.stop)
+    only = ~np.any(np.delete(problem.phi, th, axis=1) != 0, axis=1)
+    angle_rows, angle_b = problem.phi[only][:, th], problem.b[only]
+    return _Static(n, G, z_rows, z_b, W, widen, tuple(modes), tuple(mode_z), a, angle_rows, angle_b)
 
 
 # --------------------------------------------------------------------------- region basics
@@ -1016,29 +1021,14 @@ def _initial_joints(problem: ChainProblem, region: Region, points) -> NDArray[np
     return J
 
 
-def _cos_range(a: float, b: float) -> tuple[float, float]:
-    """Range of ``cos`` over ``[a, b]``."""
-    if b - a >= 2 * math.pi:
-        return -1.0, 1.0
-    ca, cb = math.cos(a), math.cos(b)
-    lo, hi = min(ca, cb), max(ca, cb)
-    if (
-        math.floor(b / (2 * math.pi)) > math.floor(a / (2 * math.pi))
-        or b // (2 * math.pi) * (2 * math.pi) == b
-    ):
-        hi = 1.0
-    if math.floor((b - math.pi) / (2 * math.pi)) > math.floor((a - math.pi) / (2 * math.pi)):
-        lo = -1.0
-    return lo, hi
-
-
 def _link_box_range(problem: ChainProblem, st: _Static, region: Region, link: int, k: int):
     """Bounds of the link's image component ``r_i g_k(α)`` over the region's guides."""
     zi = st.mode_z[link - 1]
     r_lo, r_hi = float(region.lower[zi[-1]]), float(region.upper[zi[-1]])
     if problem.model.space == "3d":
         return -max(abs(r_lo), abs(r_hi)), max(abs(r_lo), abs(r_hi))
-    c_lo, c_hi = _cos_range(float(region.lower[zi[0]]), float(region.upper[zi[0]]))
+    c = cos_range(region.lower[zi[:1]], region.upper[zi[:1]])
+    c_lo, c_hi = float(c[0][0]), float(c[1][0])
     cands = [r_lo * c_lo, r_lo * c_hi, r_hi * c_lo, r_hi * c_hi]
     return min(cands), max(cands)
 
@@ -1223,7 +1213,7 @@ def _chain_cut(
     model, lay = problem.model, problem.layout
     n = model.links
     lo, hi = region.lower, region.upper
-    star = np.r_[lay.theta.start, np.arange(lay.size, lay.size + n - 1)]
+    star = [zi[0] for zi in st.mode_z]  # θ*_1..θ*_n in z
     if model.root == "fixed":
         root_lo = root_hi = float(model.root_position[0])
     else:
@@ -1240,14 +1230,13 @@ def _chain_cut(
         u_lo=None if region.joints is None else region.joints[:, 0, 0],
         u_hi=None if region.joints is None else region.joints[:, 0, 1],
     )
-    rows, b = _angle_only_rows(problem)
     observed = np.asarray(points, dtype=float).reshape(n + 1, model.image_dim)[:, 0]
     out = cut_chain_box(
         box,
         observed,
         problem.observation_bound,
-        rows,
-        b,
+        st.angle_rows,
+        st.angle_b,
         step=config.cut_step,
         levels=config.cut_levels,
         max_cells=config.cut_cells,
@@ -1267,13 +1256,6 @@ def _chain_cut(
     cut = _tighten_guides(st, _with(region, lower=lower, upper=upper, joints=joints))
     cut = None if cut is None else _fuse_guides(st, cut, config)
     return None if cut is None else _tighten_guides(st, cut)
-
-
-def _angle_only_rows(problem: ChainProblem) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The constraint rows ``φ^T x <= b`` that involve the relative angles only."""
-    th = problem.layout.theta
-    only = ~np.any(np.delete(problem.phi, np.arange(th.start, th.stop), axis=1) != 0, axis=1)
-    return problem.phi[only][:, th], problem.b[only]
 
 
 # --------------------------------------------------------------------------- several regions
