@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from artipose import bench
+from artipose import bench, kernels
 
 
 def test_bench_writes_table_and_json(tmp_path, capsys):
@@ -40,7 +40,25 @@ def test_bench_one_region_motion_keeps_one_region():
     assert result.counts["max"] == 1
 
 
-@pytest.mark.parametrize("argv", [["--frames", "1"], ["--repeat", "0"], ["--only", "nope"]])
+@pytest.mark.parametrize("kernel", ["numpy", "auto"])
+def test_bench_kernel_setting_is_reported(kernel, tmp_path, capsys):
+    """Both fusion paths run the same workload: the same region counts, and the header and
+    the JSON say which path ran."""
+    path = tmp_path / "bench.json"
+    argv = ["--frames", "40", "--repeat", "1", "--only", "ellipsoid-multi-region"]
+    assert bench.main([*argv, "--kernel", kernel, "--json", str(path), "--no-pin"]) == 0
+    out = capsys.readouterr().out
+    data = json.loads(path.read_text())
+    expected = "numba" if kernel == "auto" and kernels.AVAILABLE else "numpy"
+    assert data["kernel"].startswith(expected)
+    assert f"ellipsoid kernels: {data['kernel']}" in out
+    (reference,) = bench.run_benchmarks(40, 1, only=["ellipsoid-multi-region"], kernel="numpy")
+    assert data["results"][0]["counts"] == reference.counts
+
+
+@pytest.mark.parametrize(
+    "argv", [["--frames", "1"], ["--repeat", "0"], ["--only", "nope"], ["--kernel", "c"]]
+)
 def test_bench_rejects_bad_arguments(argv, capsys):
     with pytest.raises(SystemExit) as err:
         bench.main([*argv, "--no-pin"])

@@ -168,6 +168,29 @@ def test_fuse_slab_contains_intersection(seed, n, log_c, frac, criterion, clip):
     assert_contains(res.center, res.shape, pts)
 
 
+@pytest.mark.parametrize("criterion", ["trace", "det"])
+@pytest.mark.parametrize("clip", [True, False])
+@pytest.mark.parametrize("frac", [-0.9, -0.3, 0.0, 0.5])
+@pytest.mark.parametrize("log_c", [-6.0, -2.0, -0.5])
+def test_fuse_slab_one_dimensional_is_finite_and_contains_the_interval(criterion, clip, frac,
+                                                                        log_c):  # fmt: skip
+    """n = 1: E and S are intervals and both criteria are the length, at its infimum as
+    λ -> ∞; the fusion stays finite and holds the exact intersection."""
+    center, P, m = np.array([2.0]), np.array([[9.0]]), np.array([-0.5])
+    sg = math.sqrt(m @ P @ m)
+    c = sg * 10.0**log_c
+    rho = float(m @ center + frac * (c + sg))
+    res = fuse_slab(center, P, m, rho, c, criterion=criterion, clip=clip)
+    assert not res.empty
+    assert np.isfinite(res.center).all() and np.isfinite(res.shape).all()
+    lo = max(center[0] - 3.0, (rho + c) / m[0])  # m < 0: the slab's x-interval reversed
+    hi = min(center[0] + 3.0, (rho - c) / m[0])
+    assert lo <= hi
+    ends = np.array([[lo], [hi], [0.5 * (lo + hi)]])
+    assert ellipsoid_contains(res.center, res.shape, ends, tol=1e-9).all()
+    assert res.shape[0, 0] <= P[0, 0]
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     seed=SEEDS,

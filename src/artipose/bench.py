@@ -59,7 +59,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from . import ekf  # noqa: E402
+from . import ekf, kernels  # noqa: E402
 from .chain import ChainModel  # noqa: E402
 from .constraints import parse_rules  # noqa: E402
 from .experiments import TABLE_41_RULES, TABLE_51_RULES  # noqa: E402
@@ -155,8 +155,9 @@ def _varied_motion(
 
 
 def _ellipsoid_workload(
-    frames: int, motion: Callable, rng: np.random.Generator, chain_cut: bool = False
-):
+    frames: int, motion: Callable, rng: np.random.Generator, chain_cut: bool = False,
+    kernel: str = "auto",
+):  # fmt: skip
     model = ChainModel(3, "2d", "fixed")
     lay = model.layout(False)
     cons = parse_rules(TABLE_51_RULES, lay.names)
@@ -167,7 +168,7 @@ def _ellipsoid_workload(
     hw = np.zeros(lay.size)
     hw[lay.theta], hw[lay.r] = 0.1, 20.0
     shift = rng.uniform(-0.5, 0.5, lay.size) * hw
-    config = SetMemberConfig(compensate=True, chain_cut=chain_cut)
+    config = SetMemberConfig(compensate=True, chain_cut=chain_cut, kernel=kernel)
 
     def run(n: int):
         track = run_setmember(problem, x0 - hw + shift, x0 + hw + shift, seq.points[:n],
@@ -209,29 +210,37 @@ def _time(name: str, run: Callable, frames: int, repeat: int, target: float) -> 
 
 
 def run_benchmarks(
-    frames: int = 500, repeat: int = 3, *, only: Sequence[str] | None = None
+    frames: int = 500,
+    repeat: int = 3,
+    *,
+    only: Sequence[str] | None = None,
+    kernel: str = "auto",
 ) -> list[BenchResult]:
     """Time every workload (or those named in ``only``) over ``frames`` frames, best of
-    ``repeat`` runs after one warm-up run."""
+    ``repeat`` runs after one warm-up run. ``kernel`` is the ellipsoid estimator's
+    ``SetMemberConfig.kernel`` ("numpy": the reference path)."""
     if frames < 2 or repeat < 1:
         raise ValueError(f"expected frames >= 2 and repeat >= 1, got {frames} and {repeat}")
+    kernels.resolve(kernel)
     rng = np.random.default_rng(SEED)
     workloads = {
         "ellipsoid-one-region": (
-            lambda: _ellipsoid_workload(frames, _one_region_motion, rng),
+            lambda: _ellipsoid_workload(frames, _one_region_motion, rng, kernel=kernel),
             ELLIPSOID_TARGET,
         ),
         "ellipsoid-multi-region": (
-            lambda: _ellipsoid_workload(frames, _varied_motion, rng),
+            lambda: _ellipsoid_workload(frames, _varied_motion, rng, kernel=kernel),
             ELLIPSOID_TARGET,
         ),
         # the experiments' setting: the whole-chain cut on (no target: it buys accuracy)
         "ellipsoid-cut-one-region": (
-            lambda: _ellipsoid_workload(frames, _one_region_motion, rng, chain_cut=True),
+            lambda: _ellipsoid_workload(
+                frames, _one_region_motion, rng, chain_cut=True, kernel=kernel
+            ),
             0.0,
         ),
         "ellipsoid-cut-multi-region": (
-            lambda: _ellipsoid_workload(frames, _varied_motion, rng, chain_cut=True),
+            lambda: _ellipsoid_workload(frames, _varied_motion, rng, chain_cut=True, kernel=kernel),
             0.0,
         ),
         "ekf-beam1": (
@@ -441,6 +450,13 @@ def _pin_to_one_cpu() -> str:
     return f"pinned to CPU {cpu}"
 
 
+def _kernel_note(kernel: str) -> str:
+    """Which fusion kernels the ellipsoid workloads run, e.g. ``numba 0.68.1``."""
+    if not kernels.resolve(kernel):
+        return "numpy (reference path)" if kernels.AVAILABLE else "numpy (Numba not installed)"
+    return f"numba {kernels.numba.__version__} (artipose.kernels)"
+
+
 def _threads_note() -> str:
     values = ", ".join(f"{v}={os.environ.get(v, 'unset')}" for v in _THREAD_VARS)
     if __name__ == "__main__" and not _NUMPY_PRELOADED:
@@ -502,6 +518,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="stage 1: the beams timed (default 5 1)",
     )
     parser.add_argument("--no-pin", action="store_true", help="do not pin the process to one CPU")
+    parser.add_argument(
+        "--kernel",
+        choices=kernels.KERNELS,
+        default="auto",
+        help="the ellipsoid estimator's fusion kernels: compiled (numba; auto picks it when "
+        "Numba is installed) or the NumPy reference path",
+    )
     args = parser.parse_args(argv)
     if args.frames < 2:
         parser.error(f"--frames must be at least 2, got {args.frames}")
@@ -518,7 +541,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     pin = "not pinned (--no-pin)" if args.no_pin else _pin_to_one_cpu()
     threads = _threads_note()
     try:
-        results = run_benchmarks(args.frames, args.repeat, only=stage2) if stage2 != [] else []
+        results = (
+            run_benchmarks(args.frames, args.repeat, only=stage2, kernel=args.kernel)
+            if stage2 != []
+            else []
+        )
     except ValueError as err:
         parser.error(str(err))
     track_results: list[TrackBenchResult] = []
@@ -535,6 +562,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"  python {platform.python_version()}, numpy {np.__version__}; "
             f"{args.frames} frames per run, best of {args.repeat} (warm-up run excluded)"
         )
+        print(f"  ellipsoid kernels: {_kernel_note(args.kernel)}")
         print(f"  targets: ellipsoid >= {ELLIPSOID_TARGET:.0f} frames/s, EKF >= {EKF_TARGET:,.0f}")
         print()
         print(_table(results))
@@ -582,6 +610,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "cpu": pin,
             "python": platform.python_version(),
             "numpy": np.__version__,
+            "kernel": _kernel_note(args.kernel),
             "results": [r.to_json() for r in results],
         }
         if with_track:

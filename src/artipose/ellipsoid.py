@@ -169,7 +169,9 @@ def min_det_lambda(G: float, eps: float, c: float, n: int) -> float:
     a1 = (n - 1) * c2 * G * G
     a2 = G * ((2 * n - 1) * c2 - G + e2)
     if a1 == 0.0:
-        return -a3 / a2 if a2 > 0 else math.inf
+        # n = 1: no trade-off, the tight section as in min_trace_lambda (the minimum is at
+        # λ -> ∞, which would give 0 · ∞)
+        return -a3 / a2 if a2 > 0 else (1.0 / (c * math.sqrt(G)) if c > 0 else math.inf)
     return -2.0 * a3 / (a2 + math.sqrt(a2 * a2 - 4.0 * a1 * a3))
 
 

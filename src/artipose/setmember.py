@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from . import kernels
 from .chain import ChainModel, StateLayout, _right_jacobian
 from .chaincut import ChainBox, cos_range, cut_chain_box
 from .ellipsoid import fuse_slab, predict_outer
@@ -170,6 +171,10 @@ class SetMemberConfig:
         Refinements of the cut's surviving cells (each halves them along every angle).
     cut_cells : int
         Most cells the cut evaluates at once (its cost per frame).
+    kernel : {"auto", "numba", "numpy"}
+        Where the slab fusions and the guide propagation run: compiled by Numba
+        (:mod:`artipose.kernels`; "auto" picks it when Numba is installed) or in NumPy,
+        the reference path. Both give the same regions up to rounding.
     """
 
     criterion: str = "trace"
@@ -190,6 +195,15 @@ class SetMemberConfig:
     cut_step: float = 0.04
     cut_levels: int = 3
     cut_cells: int = 20_000
+    kernel: str = "auto"
+
+    def __post_init__(self) -> None:
+        kernels.resolve(self.kernel)  # an unknown name, or "numba" without Numba, fails here
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled kernels run (see ``kernel``)."""
+        return kernels.resolve(self.kernel)
 
 
 @dataclass(frozen=True)
@@ -391,8 +405,13 @@ def region_contains_point(
     return q <= 1.0 + 1e-6
 
 
-def _tighten_guides(st: _Static, region: Region) -> Region | None:
+def _tighten_guides(st: _Static, region: Region, config: SetMemberConfig) -> Region | None:
     """Guides ∩ the ellipsoid's extent along each guide form, then propagate constraints."""
+    if config.compiled:
+        ok, lo, hi = kernels.tighten_guides(
+            region.center, region.shape, region.lower, region.upper, st.G, st.z_rows, st.z_b
+        )
+        return _with(region, lower=lo, upper=hi) if ok else None
     c = st.G @ region.center
     half = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", st.G, region.shape, st.G), 0.0))
     lo = np.maximum(region.lower, c - half)
@@ -405,9 +424,33 @@ def _tighten_guides(st: _Static, region: Region) -> Region | None:
     return _with(region, lower=box.lower, upper=box.upper)
 
 
+def _trace_scale(region: Region, config: SetMemberConfig) -> NDArray[np.float64]:
+    """The units in which a fusion measures the trace: the guide widths (``scaled``) or 1."""
+    n = region.center.shape[0]
+    if config.scaled:
+        return np.maximum(region.upper[:n] - region.lower[:n], 1e-9)
+    return np.ones(n)
+
+
+def _compiled_result(region: Region, code: int, center, shape) -> Region | None:
+    if code == kernels.BAD_NORMAL:
+        raise ValueError("slab normal m must be non-zero and shape positive definite")
+    if code == kernels.EMPTY:
+        return None
+    if code == kernels.UNCHANGED:
+        return region
+    return _with(region, center=center, shape=shape)
+
+
 def _fuse(
     region: Region, m: NDArray[np.float64], rho: float, c: float, config: SetMemberConfig
 ) -> Region | None:
+    if config.compiled:
+        code, center, shape = kernels.fuse_slab_scaled(
+            region.center, region.shape, m, rho, c, _trace_scale(region, config),
+            config.criterion == "trace", config.clip,
+        )  # fmt: skip
+        return _compiled_result(region, code, center, shape)
     if config.scaled:
         # minimise the trace in units of the guide widths (px and rad are not commensurable)
         n = region.center.shape[0]
@@ -436,6 +479,12 @@ def _fuse_interval(
     region: Region, m: NDArray[np.float64], lo: float, hi: float, config: SetMemberConfig
 ) -> Region | None:
     """Fuse ``lo <= m^T x <= hi`` (either side may be infinite: clipped to the ellipsoid)."""
+    if config.compiled:
+        code, center, shape = kernels.fuse_interval(
+            region.center, region.shape, m, lo, hi, _trace_scale(region, config),
+            config.criterion == "trace", config.clip, config.min_cut,
+        )  # fmt: skip
+        return _compiled_result(region, code, center, shape)
     Pm = region.shape @ m
     s = math.sqrt(float(m @ Pm))
     mc = float(m @ region.center)
@@ -450,6 +499,13 @@ def _fuse_interval(
 
 def _fuse_guides(st: _Static, region: Region, config: SetMemberConfig) -> Region | None:
     """Fuse the guide intervals that cut the ellipsoid back into it as slabs (eq. 5.34)."""
+    if config.compiled:
+        code, center, shape = kernels.fuse_guides(
+            region.center, region.shape, region.lower, region.upper, st.G,
+            _trace_scale(region, config), config.criterion == "trace", config.clip,
+            config.min_cut,
+        )  # fmt: skip
+        return _compiled_result(region, code, center, shape)
     c = st.G @ region.center
     half = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", st.G, region.shape, st.G), 0.0))
     cut = (region.lower > c - half + 1e-9 * half) | (region.upper < c + half - 1e-9 * half)
@@ -500,7 +556,7 @@ def initial_region(
     zlo, zhi = _box_forms(st.G, lower, upper)
     q = np.array([1.0, 0, 0, 0]) if orientation is None else np.asarray(orientation, float)
     region = Region(center, shape, zlo, zhi, q / np.linalg.norm(q))
-    region = _tighten_guides(st, region)
+    region = _tighten_guides(st, region, config)
     if region is None:
         raise ValueError("the initial box and the constraints have no common point")
     for _ in range(config.passes):
@@ -508,7 +564,7 @@ def initial_region(
         if region is None:
             raise ValueError("the initial box and the constraints have no common point")
         region = _fuse_guides(st, region, config)
-        region = None if region is None else _tighten_guides(st, region)
+        region = None if region is None else _tighten_guides(st, region, config)
         if region is None:
             raise ValueError("the initial box and the constraints have no common point")
     return region
@@ -545,7 +601,7 @@ def predict_region(
         applied=(),
     )
     pred = _fuse_guides(st, pred, config)  # eq. 5.34: the length guides cut the ellipsoid
-    return None if pred is None else _tighten_guides(st, pred)
+    return None if pred is None else _tighten_guides(st, pred, config)
 
 
 # --------------------------------------------------------------------------- observations
@@ -940,7 +996,7 @@ def _apply_mode_observation(
         upper[zi] = np.minimum(upper[zi], np.concatenate([a_hi, [env_hi[3]]]))
         if (lower > upper).any():
             continue
-        r = _tighten_guides(st, _with(r, lower=lower, upper=upper))
+        r = _tighten_guides(st, _with(r, lower=lower, upper=upper), config)
         if r is None:
             continue
         if joint_root is not None and r.joints is not None:
@@ -1105,7 +1161,7 @@ def _apply_item_now(problem, st, region, item, config) -> list[Region]:
         m = np.zeros(st.n)
         m[problem.layout.t] = k
         r = _fuse_interval(region, m, y - dy, y + dy, config)
-        r = None if r is None else _tighten_guides(st, r)
+        r = None if r is None else _tighten_guides(st, r, config)
         return [] if r is None else [r]
     if link == 0:
         lay = problem.layout
@@ -1120,7 +1176,7 @@ def _apply_item_now(problem, st, region, item, config) -> list[Region]:
         upper[j] = min(upper[j], y + dy)
         if lower[j] > upper[j]:
             return []
-        r = _tighten_guides(st, _with(r, lower=lower, upper=upper))
+        r = _tighten_guides(st, _with(r, lower=lower, upper=upper), config)
         if r is None:
             return []
         J = r.joints.copy()
@@ -1187,7 +1243,7 @@ def update_regions(
                 # (the ellipsoid changes, the final bounds do not: measured to 1e-8 px)
                 r = _fuse_constraints(problem, st, reg, config)
                 r = None if r is None else _fuse_guides(st, r, config)
-            r = None if r is None else _tighten_guides(st, r)
+            r = None if r is None else _tighten_guides(st, r, config)
             if r is not None and cut and ip == config.passes - 1:
                 r = _chain_cut(problem, st, r, points, config)
             if r is not None:
@@ -1253,9 +1309,9 @@ def _chain_cut(
     if np.any(lower > upper) or np.any(out.u_lo > out.u_hi):
         return None
     joints = np.stack([out.u_lo, out.u_hi], axis=-1)[:, None, :]
-    cut = _tighten_guides(st, _with(region, lower=lower, upper=upper, joints=joints))
+    cut = _tighten_guides(st, _with(region, lower=lower, upper=upper, joints=joints), config)
     cut = None if cut is None else _fuse_guides(st, cut, config)
-    return None if cut is None else _tighten_guides(st, cut)
+    return None if cut is None else _tighten_guides(st, cut, config)
 
 
 # --------------------------------------------------------------------------- several regions
