@@ -19,7 +19,7 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 from skimage import draw
 
-from artipose import rough
+from artipose import kernels, rough
 from artipose.hand import (
     POSE_SIZE,
     default_hand,
@@ -932,7 +932,14 @@ def test_capsule_overhang_equals_the_plain_broadcast(seed, monkeypatch):
     ref = capsule_overhang_plain(start, end, radius, sil, near, 30.0)
     for block in (7, 64, 10**6):
         monkeypatch.setattr(rough, "_BLOCK", block)
-        np.testing.assert_array_equal(capsule_overhang(start, end, radius, sil, near, 30.0), ref)
+        np.testing.assert_array_equal(
+            capsule_overhang(start, end, radius, sil, near, 30.0, kernel="numpy"), ref
+        )
+    if kernels.AVAILABLE:  # the compiled sums: the same points, summed in another order
+        fast = capsule_overhang(start, end, radius, sil, near, 30.0, kernel="numba")
+        np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(ref))
+        np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-14)
+        assert (fast[np.isfinite(ref)] > 0).sum() > 50  # the case has real overhangs
 
 
 def test_logaddexp_rows_is_the_sequential_reduce():

@@ -1,4 +1,4 @@
-"""Compiled kernels of the guided-ellipsoid hot path (the same arithmetic as the NumPy path).
+"""Compiled kernels of the hot paths (the same arithmetic as the NumPy path).
 
 A frame of :mod:`artipose.setmember` runs dozens of slab fusions and interval
 propagations on vectors of 3 to 12 numbers; in NumPy their cost is the per-call
@@ -9,6 +9,10 @@ same arithmetic as :func:`artipose.ellipsoid.fuse_slab`, ``setmember._fuse_inter
 (``numba.njit``, cached on disk). The NumPy functions stay the reference path:
 ``SetMemberConfig(kernel="numpy")`` runs them, and the tests check that both paths
 give the same regions to rounding (the kernels sum in a different order).
+
+Stage 1's :func:`artipose.rough.capsule_overhang` (the overhang of featureless fingers,
+eq. 2.5, over sample lattices of G x 3 capsules) has its sums in :func:`capsule_sums`,
+without the (G, S, A, W) temporaries (``TrackConfig.kernel``).
 
 Without Numba installed, :data:`AVAILABLE` is False and ``kernel="auto"`` runs NumPy.
 
@@ -42,6 +46,7 @@ __all__ = [
     "fuse_guides",
     "tighten_guides",
     "propagate_box",
+    "capsule_sums",
 ]
 
 AVAILABLE: bool = numba is not None
@@ -395,3 +400,69 @@ def tighten_guides(
         if lo[s] > hi[s]:
             return False, lo, hi
     return True, lo, hi
+
+
+# ----------------------------------------------------------------------------- stage 1
+@_jit
+def capsule_sums(
+    start: NDArray[np.float64],
+    end: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    code: NDArray[np.uint8],
+    along: int,
+    across: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The overhang area and contact length of :func:`artipose.rough.capsule_overhang`.
+
+    ``start``, ``end`` (G, S, 2) segment ends (u, v); ``radius`` (S,) px; ``code``
+    (H + 2, W + 2) the silhouette in bit 0 and the band around it in bit 1, with a border of
+    neither. The lattice points and their tests are the NumPy path's expressions, point by
+    point; only the order of the final sums differs. Returns ``(area (G,), contact (G,))``.
+    """
+    G, S = start.shape[0], start.shape[1]
+    h, w = code.shape[0] - 2, code.shape[1] - 2
+    area = np.zeros(G)
+    contact = np.zeros(G)
+    for g in range(G):
+        for s in range(S):
+            du = end[g, s, 0] - start[g, s, 0]
+            dv = end[g, s, 1] - start[g, s, 1]
+            length = math.sqrt(du * du + dv * dv)
+            scale = max(length, 1e-9)
+            uu, uv = du / scale, dv / scale
+            r = radius[s]
+            ext = length + 2 * r
+            weight = (ext / along) * (2 * r / across)
+            if s > 0:
+                au, av = start[g, s - 1, 0], start[g, s - 1, 1]
+                abu = end[g, s - 1, 0] - au
+                abv = end[g, s - 1, 1] - av
+                len2 = max(abu * abu + abv * abv, 1e-12)
+                r_prev2 = radius[s - 1] ** 2
+            out_n = 0
+            touch_n = 0
+            for ia in range(along):
+                pos = -r + ext * ((ia + 0.5) / along)
+                axial = pos - min(max(pos, 0.0), length)
+                for iw in range(across):
+                    off = r * (((iw + 0.5) / across) * 2 - 1)
+                    if not axial**2 + off**2 <= r**2:
+                        continue
+                    pu = (start[g, s, 0] + uu * pos) + (-uv) * off
+                    pv = (start[g, s, 1] + uv * pos) + uu * off
+                    if s > 0:
+                        ru, rv = pu - au, pv - av
+                        tt = min(max((ru * abu + rv * abv) / len2, 0.0), 1.0)
+                        eu, ev = ru - tt * abu, rv - tt * abv
+                        if eu**2 + ev**2 <= r_prev2:
+                            continue  # in the previous capsule of the chain
+                    col = int(min(max(np.rint(pu), -1.0), w) + 1.0)
+                    row = int(min(max(np.rint(pv), -1.0), h) + 1.0)
+                    seen = code[row, col]
+                    if (seen & 1) == 0:
+                        out_n += 1
+                    if (seen & 2) != 0:
+                        touch_n += 1
+            area[g] += weight * out_n
+            contact[g] += weight * touch_n
+    return area, contact

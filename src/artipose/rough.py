@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
+from . import kernels
 from .hand import (
     POSE_SIZE,
     HandShape,
@@ -154,10 +155,12 @@ class TrackConfig:
     sigma_xh: float = 0.03
     sigma_xu: float = 0.03
     features: FeatureConfig = field(default_factory=FeatureConfig)
+    kernel: str = "auto"  # the featureless-finger overhang: "numba", "numpy" or "auto"
 
     def __post_init__(self) -> None:
         if self.beam < 1:
             raise ValueError(f"beam must be >= 1, got {self.beam}")
+        kernels.resolve(self.kernel)  # an unknown name, or "numba" without Numba, fails here
         if self.side not in ("right", "left"):
             raise ValueError(f"side must be 'right' or 'left', got {self.side!r}")
 
@@ -361,6 +364,7 @@ def capsule_overhang(
     c_scale: float,
     along: int = 16,
     across: int = 7,
+    kernel: str = "auto",
 ) -> NDArray[np.float64]:
     """Mean overhang length (eq. 2.5) of chains of 2-D capsules, without a raster.
 
@@ -370,8 +374,19 @@ def capsule_overhang(
     dropped, so joints are not counted twice); the overhang area is the area of the points
     outside ``silhouette``, the contact length the area of those on ``near`` (the one
     pixel wide band outside the silhouette that touches it) divided by one pixel — the
-    sums eq. 2.5 needs, as :func:`mean_overhang` counts them on a pixel grid.
+    sums eq. 2.5 needs, as :func:`mean_overhang` counts them on a pixel grid. ``kernel``:
+    "numpy" (the reference), "numba" or "auto" (:func:`artipose.kernels.capsule_sums`, the
+    same points and tests with the sums in another order, where Numba is installed).
     """
+    if kernels.resolve(kernel):
+        h, w = silhouette.shape
+        code = np.zeros((h + 2, w + 2), np.uint8)
+        code[1:-1, 1:-1] = silhouette | (near.astype(np.uint8) << 1)
+        area, contact = kernels.capsule_sums(
+            np.ascontiguousarray(start, dtype=float), np.ascontiguousarray(end, dtype=float),
+            np.ascontiguousarray(radius, dtype=float), code, along, across,
+        )  # fmt: skip
+        return _mean_length(area, contact, c_scale)
     if len(start) > _BLOCK:  # rows are independent: blocks that stay in the cache
         return np.concatenate(
             [
@@ -384,6 +399,7 @@ def capsule_overhang(
                     c_scale,
                     along,
                     across,
+                    "numpy",
                 )
                 for k in range(0, len(start), _BLOCK)
             ]
@@ -1815,8 +1831,9 @@ class RoughTracker:
         cfg, shape = self.config, self.shape
         near = self._near(mask)
         xo = capsule_overhang(
-            pts3[:, :3, :2], pts3[:, 1:, :2], shape.radii[f], mask, near, shape.palm_length
-        )
+            pts3[:, :3, :2], pts3[:, 1:, :2], shape.radii[f], mask, near, shape.palm_length,
+            kernel=cfg.kernel,
+        )  # fmt: skip
         stars = np.linspace(0.0, cfg.area_step / 2, 5)
         ll = cell_likelihood(np.where(np.isfinite(xo), xo, 1e3), stars, cfg.sigma_xo)
         return np.where(xo <= cfg.max_xo, ll, -np.inf), xo
