@@ -1113,8 +1113,9 @@ def test_whole_hand_scores_do_not_depend_on_the_batch():
 
 def test_prediction_carries_no_velocity_for_a_finger_hidden_at_both_frames():
     """Linear prediction (sec. 2.5.3): h1 + momentum (h1 - h2) for every parameter, except
-    the angles of a finger with no feature in both h1 and h2 (its velocity was never
-    measured: hidden_momentum); a finger that folded out of sight between them keeps it."""
+    the palm's orientation (palm_momentum) and the angles of a finger with no feature in
+    both h1 and h2 (its velocity was never measured: hidden_momentum); a finger that folded
+    out of sight between them keeps it."""
     from artipose.rough import Hypothesis
 
     cfg = TrackConfig()
@@ -1131,9 +1132,11 @@ def test_prediction_carries_no_velocity_for_a_finger_hidden_at_both_frames():
     tracker._history = [(h2,), (h1,)]
     (pred,) = tracker._predictions()
     expected = h1_pose + cfg.momentum * (h1_pose - h2_pose)
+    expected[2:5] = h1_pose[2:5] + cfg.palm_momentum * (h1_pose - h2_pose)[2:5]
     expected[13:17] = h1_pose[13:17] + cfg.hidden_momentum * (h1_pose - h2_pose)[13:17]
     lim = pose_limits()
     np.testing.assert_allclose(pred.pose, np.clip(expected, lim[:, 0], lim[:, 1]))
     assert cfg.hidden_momentum == 0.0
+    assert cfg.palm_momentum is not None and cfg.palm_momentum < cfg.momentum
     np.testing.assert_array_equal(pred.pose[13:17], np.clip(h1_pose[13:17], *lim[13:17].T))
     assert not np.allclose(pred.pose[17:21], h1_pose[17:21])  # finger 3 keeps its velocity

@@ -145,6 +145,10 @@ class TrackConfig:
     reach_margin: float = 0.15
     surprise: float = 0.02  # weight of the flat part of a finger's prior
     momentum: float = 0.7  # share of the last velocity in the linear prediction
+    # ... for the palm's orientation (phi, psi, chi); None: ``momentum``. Lower than the
+    # rest: while the fingers are folded the silhouette hardly shows the palm's rotation,
+    # and a velocity carried through such frames runs the palm away from the hand
+    palm_momentum: float | None = 0.15
     hidden_momentum: float = 0.0  # ... for a finger without a feature (see _momenta)
     distinct_tip: float = 0.3  # C: finger alternatives differ at least this at the tip
     surprise_samples: int = 6  # flexion values over the whole range added to each grid
@@ -1269,7 +1273,8 @@ class RoughTracker:
 
     def _momenta(self, h1: Hypothesis, h2: Hypothesis) -> NDArray[np.float64]:
         """Share of the velocity ``h1 - h2`` (25,) in the linear prediction:
-        ``momentum``, and ``hidden_momentum`` for the angles of a finger that had no
+        ``momentum``, ``palm_momentum`` for the palm's orientation, and
+        ``hidden_momentum`` for the angles of a finger that had no
         feature in either ``h1`` or ``h2`` (beyond the thesis: folded into the palm's
         silhouette a finger's flexion is not seen, so a velocity between two such
         estimates was not measured, and carried on it would take the finger to the end
@@ -1277,6 +1282,8 @@ class RoughTracker:
         is kept)."""
         cfg = self.config
         out = np.full(POSE_SIZE, cfg.momentum)
+        if cfg.palm_momentum is not None:
+            out[2:5] = cfg.palm_momentum
         for f, (i, j) in enumerate(zip(h1.assignment, h2.assignment, strict=True)):
             if i < 0 and j < 0:
                 out[5 + 4 * f : 9 + 4 * f] = cfg.hidden_momentum
