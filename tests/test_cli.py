@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import artipose
+from artipose import kernels
 from artipose.cli import main
 from artipose.experiments import EXPERIMENTS
 
@@ -164,6 +165,7 @@ def test_refine_gaps_and_criterion(tmp_path, capsys):
     est = json.loads((out / "estimate.json").read_text())
     assert [f["frame"] for f in est["frames"]] == [0, 1, 2, 5, 6]
     assert est["config"]["criterion"] == "det"
+    assert est["config"]["kernel"] == ("numba" if kernels.AVAILABLE else "numpy")
 
 
 def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path):

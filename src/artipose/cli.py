@@ -199,7 +199,11 @@ def _refine_ellipsoid(args, spec, model, obs):
     elapsed = time.perf_counter() - t0
 
     estimate = track.to_json()
-    estimate["config"] = {"criterion": config.criterion, "chain_cut": config.chain_cut}
+    estimate["config"] = {
+        "criterion": config.criterion,
+        "chain_cut": config.chain_cut,
+        "kernel": "numba" if config.compiled else "numpy",
+    }
     if model.space == "3d":  # ω is relative to each region's orientation quaternion
         for frame, regions in zip(estimate["frames"], track.regions, strict=True):
             for item, region in zip(frame["regions"], regions, strict=True):
