@@ -9,6 +9,8 @@ outward rounding of the fusion (``z *= 1 + 4 n eps (1 + λ)``) covers such diffe
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -25,7 +27,7 @@ from artipose.refine import run_setmember
 from artipose.setmember import ChainProblem, SetMemberConfig, region_contains_point
 from artipose.sim import keyframe_motion, make_sequence
 
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="Numba is not installed")
+needs_numba = pytest.mark.skipif(not kernels.AVAILABLE, reason="Numba is not installed")
 
 SEEDS = st.integers(0, 2**32 - 1)
 
@@ -39,6 +41,7 @@ def _close(a, b, rtol=1e-9, atol=1e-12) -> bool:
     return bool(np.allclose(a, b, rtol=rtol, atol=atol))
 
 
+@needs_numba
 @settings(max_examples=300, deadline=None)
 @given(seed=SEEDS, n=st.integers(1, 9), criterion=st.sampled_from(["trace", "det"]),
        clip=st.booleans(), scaled=st.booleans())  # fmt: skip
@@ -73,6 +76,7 @@ def test_fuse_slab_matches_numpy(seed, n, criterion, clip, scaled):
     np.testing.assert_array_equal(ns, ns.T)
 
 
+@needs_numba
 def test_fuse_slab_bad_normal():
     code, _, _ = kernels.fuse_slab_scaled(
         np.zeros(2), np.eye(2), np.zeros(2), 0.0, 1.0, np.ones(2), True, True
@@ -82,6 +86,7 @@ def test_fuse_slab_bad_normal():
         fuse_slab(np.zeros(2), np.eye(2), np.zeros(2), 0.0, 1.0)
 
 
+@needs_numba
 @settings(max_examples=300, deadline=None)
 @given(seed=SEEDS, k=st.integers(1, 9), rows=st.integers(0, 12))
 def test_propagate_matches_numpy(seed, k, rows):
@@ -118,6 +123,7 @@ def _problem_and_sequence(seed: int, frames: int):
     return problem, x0 - hw, x0 + hw, seq
 
 
+@needs_numba
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("overrides", [{}, {"criterion": "det"}, {"scaled": True}])
 def test_estimator_runs_agree(seed, overrides):
@@ -144,9 +150,45 @@ def test_estimator_runs_agree(seed, overrides):
     np.testing.assert_allclose(bhi[-1] - blo[-1], ahi[-1] - alo[-1], rtol=0.01)
 
 
+@needs_numba
 def test_kernel_setting():
     assert SetMemberConfig(kernel="numpy").compiled is False
     assert SetMemberConfig(kernel="numba").compiled is True
     assert SetMemberConfig().compiled is True  # auto, with Numba installed
     with pytest.raises(ValueError, match="kernel must be one of"):
         SetMemberConfig(kernel="fortran")
+
+
+def test_without_numba_everything_runs_in_numpy():
+    """Where Numba is missing (here: its import blocked), "auto" falls back to the NumPy
+    path, "numba" is refused with a message, and the estimators still run."""
+    code = """
+import sys
+sys.modules["numba"] = None  # import numba now raises ImportError
+import numpy as np
+from artipose import kernels
+from artipose.rough import TrackConfig
+from artipose.setmember import SetMemberConfig
+assert not kernels.AVAILABLE
+assert not SetMemberConfig().compiled
+try:
+    SetMemberConfig(kernel="numba")
+except ValueError as err:
+    assert "needs Numba" in str(err)
+else:
+    raise AssertionError("kernel='numba' accepted without Numba")
+from artipose import bench
+counts = bench._ellipsoid_workload(30, bench._varied_motion, np.random.default_rng(0))(30)
+assert len(counts) == 30 and min(counts) >= 1
+from artipose.handsim import make_hand_sequence
+from artipose.rough import RoughTracker
+seq = make_hand_sequence("finger-bend", 0, frames=2)
+tracker = RoughTracker(TrackConfig())
+for mask in seq.masks:
+    tracker.step(mask)
+assert [f.status for f in tracker.result().frames] == ["initialised", "ok"]
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"

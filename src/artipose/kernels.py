@@ -70,7 +70,14 @@ def resolve(kernel: str) -> bool:
 
 
 def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if AVAILABLE else func
+    """``numba.njit`` with the compiled code cached on disk (next to this file, or in
+    Numba's user cache where that is read-only); uncached where no cache can be written."""
+    if not AVAILABLE:
+        return func
+    try:
+        return numba.njit(cache=True, nogil=True)(func)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, nogil=True)(func)
 
 
 # ----------------------------------------------------------------------------- scalars
