@@ -359,6 +359,16 @@ def _pull_back(
     return new_tip, np.vstack([new_tip, axis[far]])
 
 
+def _lookup_code(silhouette: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArray[np.uint8]:
+    """(H + 2, W + 2): the silhouette (bit 0) and the band (bit 1), with one pixel of
+    neither around the image: a point off the image reads the border, as the in-image test
+    of a plain lookup gives."""
+    h, w = silhouette.shape
+    code = np.zeros((h + 2, w + 2), np.uint8)
+    code[1:-1, 1:-1] = silhouette | (near.astype(np.uint8) << 1)
+    return code
+
+
 def capsule_overhang(
     start: NDArray[np.float64],
     end: NDArray[np.float64],
@@ -383,9 +393,7 @@ def capsule_overhang(
     same points and tests with the sums in another order, where Numba is installed).
     """
     if kernels.resolve(kernel):
-        h, w = silhouette.shape
-        code = np.zeros((h + 2, w + 2), np.uint8)
-        code[1:-1, 1:-1] = silhouette | (near.astype(np.uint8) << 1)
+        code = _lookup_code(silhouette, near)
         area, contact = kernels.capsule_sums(
             np.ascontiguousarray(start, dtype=float), np.ascontiguousarray(end, dtype=float),
             np.ascontiguousarray(radius, dtype=float), code, along, across,
@@ -444,11 +452,8 @@ def capsule_overhang(
         ev = rv - tt * abv
         dup = eu**2 + ev**2 <= (r[:, :-1] ** 2)[..., None, None]
         inside[:, 1:] &= ~dup
-    # silhouette (bit 0) and band (bit 1) with one pixel of neither around the image: a
-    # point off the image reads the border, as the in-image test of a plain lookup gives
     h, w = silhouette.shape
-    code = np.zeros((h + 2, w + 2), np.uint8)
-    code[1:-1, 1:-1] = silhouette | (near.astype(np.uint8) << 1)
+    code = _lookup_code(silhouette, near)
     # nearest pixel, clipped to the border (in float: the values are whole numbers)
     col = np.clip(np.rint(pu), -1.0, w) + 1.0
     row = np.clip(np.rint(pv), -1.0, h) + 1.0

@@ -200,9 +200,10 @@ class SetMemberConfig:
     def __post_init__(self) -> None:
         kernels.resolve(self.kernel)  # an unknown name, or "numba" without Numba, fails here
 
-    @property
+    @cached_property
     def compiled(self) -> bool:
-        """Whether the compiled kernels run (see ``kernel``)."""
+        """Whether the compiled kernels run (see ``kernel``); worked out once, as it is
+        asked for by every fusion."""
         return kernels.resolve(self.kernel)
 
 
