@@ -19,7 +19,13 @@ from artipose.frames import count_frames
 from artipose.hand import ANGLE_NAMES, KEYPOINT_NAMES
 from artipose.handsim import load_truth, make_hand_sequence, write_sequence
 from artipose.rough import FrameResult, Hypothesis, Track
-from artipose.track import LOST_THRESHOLD, evaluate_track, run_track
+from artipose.track import (
+    DIRECTION_MARGIN_DEG,
+    LOST_THRESHOLD,
+    evaluate_track,
+    rotation_directions,
+    run_track,
+)
 
 OUTPUTS = (
     "poses.json",
@@ -248,6 +254,38 @@ def test_evaluate_track_tells_the_two_paths_apart(seq, sim_dir):
     assert sm["estimated_frames"] == n - 1
     assert sm["palm_orientation_error_deg"] == pytest.approx(30.0 / (n - 1), rel=1e-6)
     assert 0 < sm["mean_keypoint_error_rel"] < LOST_THRESHOLD
+
+
+def test_rotation_directions_counts_both_ways_and_the_drop(seq):
+    """psi offsets (degrees) from the first frame, the true rotation negative: frame 1 and
+    2 keep both ways, frame 3 has none, frame 4's +1 is inside the margin, and from frame 4
+    on only the true way is kept."""
+    assert DIRECTION_MARGIN_DEG == pytest.approx(2.0)
+    offsets = [[0.0], [5.0, -5.0], [-5.0, 5.0], [], [-8.0, 1.0], [-10.0]]
+    best = [0, 0, 1, -1, 1, 0]
+    base = seq.poses[0]
+    hyps = []
+    for row in offsets:
+        frame = []
+        for d in row:
+            pose = base.copy()
+            pose[3] += math.radians(d)
+            frame.append(_hyp(pose, 0))
+        hyps.append(frame)
+    track = _fake_track(seq.shape, hyps, best)
+    d = rotation_directions(track, {"events": {"rotation_sign": -1}})
+    assert d["right"] == [0, 1, 1, None, 1, 1]
+    assert d["wrong"] == [0, 1, 1, None, 0, 0]
+    assert d["first_both_frame"] == 1 and d["both_frames"] == 2
+    assert d["last_wrong_frame"] == 2 and d["wrong_dropped"]
+    assert d["smoothed_wrong_frames"] == [1, 2]
+    assert d["per_frame_wrong_frames"] == [1]
+    # the same beams under the other true sign: the ways swap
+    flip = rotation_directions(track, {"events": {"rotation_sign": 1}})
+    assert flip["right"] == d["wrong"] and flip["wrong"] == d["right"]
+    assert flip["last_wrong_frame"] == 5 and not flip["wrong_dropped"]
+    assert rotation_directions(track, {"events": {}}) is None
+    assert rotation_directions(track, {}) is None
 
 
 # ------------------------------------------------------------------------------ inputs

@@ -64,6 +64,8 @@ __all__ = [
     "FrameInfo",
     "run_track",
     "evaluate_track",
+    "rotation_directions",
+    "DIRECTION_MARGIN_DEG",
     "poses_json",
     "evaluate_scenarios",
 ]
@@ -240,6 +242,7 @@ def evaluate_track(
     ``palm_length`` (true, px), ``lost_threshold_rel``, and ``frames`` of the track.
     """
     palm_length = float(truth["palm_length"])
+    directions = rotation_directions(track, truth)
     secs = [fr.seconds for fr in track.frames]
     cands = [fr.candidates for fr in track.frames]
     return {
@@ -254,6 +257,78 @@ def evaluate_track(
         "candidates_per_frame": float(np.mean(cands)) if cands else None,
         "smoothed": _summarise(_frame_errors(track, truth, "smoothed"), palm_length),
         "per_frame": _summarise(_frame_errors(track, truth, "per_frame"), palm_length),
+        **({"rotation_directions": directions} if directions is not None else {}),
+    }
+
+
+DIRECTION_MARGIN_DEG = 2.0
+"""A hypothesis rotates one way about the arm axis once its ``psi`` is this far (degrees)
+from the first frame's estimate."""
+
+
+def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] | None:
+    """Which way the beam's hypotheses turn about the arm axis, for a truth whose events
+    give the true ``rotation_sign`` (``wrist-rotation``); None for other truths.
+
+    A kept hypothesis of frame ``k`` turns the *right* way when its ``psi`` differs from the
+    first estimated frame's best ``psi`` by more than :data:`DIRECTION_MARGIN_DEG` with the
+    true sign, the *wrong* way when by more than that against it (in between: neither).
+    Returns per frame the counts ``right`` and ``wrong`` (lists, None where a frame has no
+    hypotheses), ``first_both_frame`` (the first frame where both ways are kept; None if
+    never), ``both_frames`` (how many frames keep both), ``last_wrong_frame`` (the last
+    frame that keeps a wrong-way hypothesis; None if none ever), ``wrong_dropped`` (a
+    wrong way was kept and is gone before the last frame), and the frames where the
+    smoothed path (``smoothed_wrong_frames``) and the per-frame best
+    (``per_frame_wrong_frames``) turn the wrong way.
+    """
+    sign = (truth.get("events") or {}).get("rotation_sign")
+    if sign not in (-1, 1) or track.shape is None:
+        return None
+    first = next((k for k, fr in enumerate(track.frames) if fr.hypotheses), None)
+    if first is None:
+        return None
+    j0 = track.best[first]
+    j0 = j0 if j0 is not None and 0 <= j0 < len(track.frames[first].hypotheses) else 0
+    psi0 = float(track.frames[first].hypotheses[j0].pose[3])
+    margin = math.radians(DIRECTION_MARGIN_DEG)
+
+    def way(pose: NDArray[np.float64]) -> int:
+        d = (float(pose[3]) - psi0) * sign
+        return 1 if d > margin else (-1 if d < -margin else 0)
+
+    right: list[int | None] = []
+    wrong: list[int | None] = []
+    for fr in track.frames:
+        if not fr.hypotheses:
+            right.append(None)
+            wrong.append(None)
+            continue
+        ways = [way(h.pose) for h in fr.hypotheses]
+        right.append(ways.count(1))
+        wrong.append(ways.count(-1))
+    both = [k for k, (r, w) in enumerate(zip(right, wrong, strict=True)) if r and w]
+    wrong_at = [k for k, w in enumerate(wrong) if w]
+    last_wrong = wrong_at[-1] if wrong_at else None
+
+    def wrong_frames(which: str) -> list[int]:
+        out = []
+        for k in range(len(track.frames)):
+            pose = _best_pose(track, k, which)
+            if pose is not None and way(pose) == -1:
+                out.append(k)
+        return out
+
+    return {
+        "true_sign": int(sign),
+        "margin_deg": DIRECTION_MARGIN_DEG,
+        "right": right,
+        "wrong": wrong,
+        "first_both_frame": both[0] if both else None,
+        "both_frames": len(both),
+        "last_wrong_frame": last_wrong,
+        "wrong_dropped": last_wrong is not None and last_wrong < len(track.frames) - 1,
+        "smoothed_wrong_frames": wrong_frames("smoothed"),
+        "per_frame_wrong_frames": wrong_frames("per_frame"),
     }
 
 
