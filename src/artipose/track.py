@@ -239,7 +239,9 @@ def evaluate_track(
     Means are None when no frame has an estimate. Top level: ``seconds_per_frame`` and
     ``candidates_per_frame`` (means of the tracker's own per-frame numbers), the truth's
     ``scenario`` and ``seed``, ``beam`` (as given: a Track does not record it),
-    ``palm_length`` (true, px), ``lost_threshold_rel``, and ``frames`` of the track.
+    ``palm_length`` (true, px), ``lost_threshold_rel``, and ``frames`` of the track; and
+    ``rotation_directions`` (:func:`rotation_directions`) where the truth gives a rotation
+    sign.
     """
     palm_length = float(truth["palm_length"])
     directions = rotation_directions(track, truth)
@@ -282,14 +284,13 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     (``per_frame_wrong_frames``) turn the wrong way.
     """
     sign = (truth.get("events") or {}).get("rotation_sign")
-    if sign not in (-1, 1) or track.shape is None:
+    if sign not in (-1, 1):
         return None
     first = next((k for k, fr in enumerate(track.frames) if fr.hypotheses), None)
     if first is None:
         return None
-    j0 = track.best[first]
-    j0 = j0 if j0 is not None and 0 <= j0 < len(track.frames[first].hypotheses) else 0
-    psi0 = float(track.frames[first].hypotheses[j0].pose[3])
+    pose0 = _best_pose(track, first, "smoothed")
+    psi0 = float((pose0 if pose0 is not None else _best_pose(track, first, "per_frame"))[3])
     margin = math.radians(DIRECTION_MARGIN_DEG)
 
     def way(pose: NDArray[np.float64]) -> int:
