@@ -1140,3 +1140,26 @@ def test_prediction_carries_no_velocity_for_a_finger_hidden_at_both_frames():
     assert cfg.palm_momentum is not None and cfg.palm_momentum < cfg.momentum
     np.testing.assert_array_equal(pred.pose[13:17], np.clip(h1_pose[13:17], *lim[13:17].T))
     assert not np.allclose(pred.pose[17:21], h1_pose[17:21])  # finger 3 keeps its velocity
+
+
+def test_every_finger_alternative_is_judged_as_a_whole_hand():
+    """``finger_choices`` alternatives per finger: each one beyond the best makes its own
+    whole-hand variant (the best of every other finger kept), so a third choice adds hands."""
+    seq = make_hand_sequence("finger-bend", 0)
+    counts = {}
+    for choices in (1, 2, 3):
+        tracker = RoughTracker(TrackConfig(finger_choices=choices))
+        judged: list[int] = []
+        whole = tracker._whole_hand_loglik
+
+        def record(poses, mask, base=0.0, whole=whole, judged=judged):
+            if not np.isscalar(base):  # the hands, not the palm re-ranking
+                judged.append(len(poses))
+            return whole(poses, mask, base)
+
+        tracker._whole_hand_loglik = record
+        for mask in seq.masks[:4]:
+            tracker.step(mask)
+        counts[choices] = judged
+    assert all(n > 0 for n in counts[1])
+    assert sum(counts[1]) < sum(counts[2]) < sum(counts[3])

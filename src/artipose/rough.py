@@ -141,7 +141,7 @@ class TrackConfig:
     palm_margin: float = 1.0
     prior_floor: float = 1e-4
     max_predictions: int = 8
-    finger_choices: int = 2
+    finger_choices: int = 2  # per finger: the best and others with distinct tips, each a hand
     reach_margin: float = 0.15
     surprise: float = 0.02  # weight of the flat part of a finger's prior
     momentum: float = 0.7  # share of the last velocity in the linear prediction
@@ -2002,8 +2002,8 @@ class RoughTracker:
                 continue
             variants = [[0] * 5]
             for f in range(5):
-                if len(picks[f]) > 1:
-                    variants.append([int(g == f) for g in range(5)])
+                for j in range(1, len(picks[f])):
+                    variants.append([j if g == f else 0 for g in range(5)])
             for var in variants:
                 pose = palms[p_i].copy()
                 lik = 0.0
