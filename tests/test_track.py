@@ -104,6 +104,23 @@ def test_track_writes_every_file(main_run, seq):
     assert "wrote poses.json" in stdout and "overlay.mp4" in stdout
 
 
+def test_no_polish_reports_the_poses_the_search_found(main_run, small_dir, tmp_path):
+    _, _, out = main_run
+    polished = poses(out)
+    assert polished["polished"] is True
+    for f in polished["frames"]:
+        marked = {j for j, h in enumerate(f["hypotheses"]) if "d_polished" in h["scores"]}
+        assert marked == ({0, f["best"]} if f["hypotheses"] else set())
+        for j in marked:
+            sc = f["hypotheses"][j]["scores"]
+            assert sc["d_polished"] <= sc["d_rough"]
+    code, _, _ = track(str(small_dir), "--out", str(tmp_path / "plain"), "--no-polish")
+    assert code == 0
+    plain = poses(tmp_path / "plain")
+    assert plain["polished"] is False
+    assert all("d_polished" not in h["scores"] for f in plain["frames"] for h in f["hypotheses"])
+
+
 def test_poses_json_is_consistent(main_run, seq):
     _, _, out = main_run
     data = poses(out)

@@ -11,12 +11,12 @@ Subcommands
 ``artipose simulate SCENARIO --out DIR [--seed N] [--frames T]`` / ``artipose simulate --list``
     A synthetic hand sequence with ground truth (thesis sec. 2.8): noisy silhouettes
     ``0000.png, 0001.png, ...`` and ``truth.json`` into DIR.
-``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask]``
+``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask] [--no-polish]``
     Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
     beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
     ``beam_tree.png`` and, when ``truth.json`` is beside INPUT, ``metrics.json``,
     ``metrics.csv``, ``errors.png`` and ``report.html`` into DIR.
-``artipose run [INPUT] --out DIR [--beam B] [--hand right|left] [--mask] [--constraints FILE]``
+``artipose run [INPUT] --out DIR [--beam B] [--hand H] [--mask] [--no-polish] [--constraints F]``
     The combined system: stage 1, then each finger's phalanx lengths and flexion angles
     bounded from what the track sees (stage 2). Stage 1's outputs in ``DIR/stage1``;
     ``refined.json``, ``keypoints.json``, ``keypoints.csv``, ``lengths.png``, ``angles.png``,
@@ -492,7 +492,13 @@ def _track(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     report = run_track(
-        args.input, out, beam=args.beam, side=args.hand, as_mask=args.mask, progress=True
+        args.input,
+        out,
+        beam=args.beam,
+        side=args.hand,
+        as_mask=args.mask,
+        progress=True,
+        config=_track_config(args),
     )
     elapsed = time.perf_counter() - t0
     s = report.summary
@@ -526,6 +532,7 @@ def _run(args: argparse.Namespace) -> int:
         as_mask=args.mask,
         constraints=args.constraints,
         progress=True,
+        track_config=_track_config(args),
     )
     elapsed = time.perf_counter() - t0
     s = report.summary
@@ -640,8 +647,15 @@ def _lift(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------
 
 
+def _track_config(args: argparse.Namespace):
+    """Stage 1's settings from ``--no-polish`` (the rest are the defaults)."""
+    from .rough import TrackConfig
+
+    return TrackConfig(polish=None) if args.no_polish else TrackConfig()
+
+
 def _tracking_options(parser: argparse.ArgumentParser) -> None:
-    """``--out``, ``--beam``, ``--hand`` and ``--mask``: the options of stage 1's input."""
+    """``--out``, ``--beam``, ``--hand``, ``--mask`` and ``--no-polish``: stage 1's options."""
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument(
         "--beam",
@@ -657,6 +671,11 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
         "--mask",
         action="store_true",
         help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
+    )
+    parser.add_argument(
+        "--no-polish",
+        action="store_true",
+        help="report stage 1's poses as the search found them, without the pixel polish",
     )
 
 

@@ -46,7 +46,7 @@ from .handrefine import (
     contains_truth,
     refine_hand,
 )
-from .rough import Track
+from .rough import Track, TrackConfig
 
 __all__ = ["PipelineReport", "default_sequence", "run_pipeline", "evaluate_refinement"]
 
@@ -485,11 +485,13 @@ def run_pipeline(
     constraints: str | os.PathLike[str] | None = None,
     config: HandRefineConfig | None = None,
     progress: bool = True,
+    track_config: TrackConfig | None = None,
 ) -> PipelineReport:
     """Stage 1 then stage 2 on INPUT (None: :func:`default_sequence`); results in DIR.
 
     ``constraints``: a hand constraints file (default: the packaged one, see
-    :func:`artipose.skeletons.finger_rules`); a bad file raises
+    :func:`artipose.skeletons.finger_rules`); ``track_config``: stage 1's settings (its
+    ``beam`` and ``side`` replaced by the arguments); a bad file raises
     :class:`artipose.modelfile.InputError` before any frame is read. The stage-1 outputs
     go to ``DIR/stage1`` (see :func:`artipose.track.run_track`).
     """
@@ -506,7 +508,13 @@ def run_pipeline(
     out = Path(out_dir)
     t0 = time.perf_counter()
     stage1 = run_track(
-        input_path, out / "stage1", beam=beam, side=side, as_mask=as_mask, progress=progress
+        input_path,
+        out / "stage1",
+        beam=beam,
+        side=side,
+        as_mask=as_mask,
+        progress=progress,
+        config=track_config,
     )
     t1 = time.perf_counter()
     track = stage1.track

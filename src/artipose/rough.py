@@ -52,6 +52,7 @@ from .hand import (
     palm_rotation,
     pose_limits,
 )
+from .polish import PolishConfig, polish_pose
 from .render import (
     _MARGIN32,
     Window,
@@ -160,6 +161,8 @@ class TrackConfig:
     sigma_xu: float = 0.03
     features: FeatureConfig = field(default_factory=FeatureConfig)
     kernel: str = "auto"  # the featureless-finger overhang: "numba", "numpy" or "auto"
+    # the pixel polish of the output's poses (artipose.polish; beyond the thesis); None: off
+    polish: PolishConfig | None = field(default_factory=PolishConfig)
 
     def __post_init__(self) -> None:
         if self.beam < 1:
@@ -1122,12 +1125,20 @@ class RoughTracker:
         # per frame: reach test and x_p per palm pose, finger search per palm (see _hands)
         self._palm_memo: dict[bytes, tuple[bool, float]] = {}
         self._hand_memo: dict[bytes, tuple[list, set[tuple[int, int]], NDArray[np.int64]]] = {}
+        # per frame its silhouette, bit-packed, for the polish of the output (None: none)
+        self._masks: list[tuple[NDArray[np.uint8], tuple[int, int]] | None] = []
+        self._polished: dict[
+            tuple[int, bytes], tuple[NDArray[np.float64], float, float, float]
+        ] = {}
 
     # -- public -------------------------------------------------------------------------
     def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
         """Process one frame's silhouette (None with ``error`` for an unreadable frame)."""
         t0 = time.perf_counter()
         index = len(self.frames)
+        if self.config.polish is not None:
+            keep = None if mask is None else (np.packbits(mask, axis=None), mask.shape)
+            self._masks.append(keep)
         self._steps_memo = {}
         self._palm_memo = {}
         self._hand_memo = {}
@@ -1183,10 +1194,43 @@ class RoughTracker:
         return self._record(res)
 
     def result(self) -> Track:
-        """The frames so far and the smoothed best path (fig. 2.30)."""
+        """The frames so far and the smoothed best path (fig. 2.30).
+
+        With :attr:`TrackConfig.polish`, each frame's hypothesis on the smoothed path and
+        its best hypothesis carry the polished pose (:func:`artipose.polish.polish_pose`;
+        their scores gain ``d_rough`` and ``d_polished``, the pixel disagreement before
+        and after, and the frame's ``seconds`` the polish's time); the others, and the
+        beam the search goes on from, are left as found.
+        """
         parents = [[h.parent for h in fr.hypotheses] for fr in self.frames]
         best = backtrack(parents, 0) if self.frames else []
-        return Track(tuple(self.frames), self.shape, tuple(best))
+        frames = tuple(self.frames)
+        if self.config.polish is not None and self.shape is not None:
+            frames = tuple(self._polish_frame(k, fr, best[k]) for k, fr in enumerate(frames))
+        return Track(frames, self.shape, tuple(best))
+
+    def _polish_frame(self, k: int, fr: FrameResult, on_path: int) -> FrameResult:
+        """``fr`` with its hypotheses ``on_path`` and 0 polished (see :meth:`result`)."""
+        stored = self._masks[k] if k < len(self._masks) else None
+        if stored is None or not fr.hypotheses:
+            return fr
+        bits, size = stored
+        mask = np.unpackbits(bits, count=size[0] * size[1]).reshape(size).astype(bool)
+        hyps = list(fr.hypotheses)
+        spent = 0.0
+        for j in sorted({0, on_path} & set(range(len(hyps)))):
+            h = hyps[j]
+            key = (k, h.pose.tobytes())
+            if key not in self._polished:
+                t0 = time.perf_counter()
+                pose, before, after = polish_pose(self.shape, h.pose, mask, self.config.polish)
+                self._polished[key] = (pose, before, after, time.perf_counter() - t0)
+            pose, before, after, seconds = self._polished[key]
+            spent += seconds
+            hyps[j] = replace(
+                h, pose=pose, scores={**h.scores, "d_rough": before, "d_polished": after}
+            )
+        return replace(fr, hypotheses=tuple(hyps), seconds=fr.seconds + spent)
 
     # -- internals ----------------------------------------------------------------------
     def _record(self, res: FrameResult) -> FrameResult:

@@ -374,6 +374,8 @@ def poses_json(
     wrist in px and ``phi, psi, chi`` in degrees; ``angles_deg`` the 20 finger angles in
     degrees; ``keypoints`` (21, 2) image (u, v) px in ``keypoint_names`` order.
     ``parent`` indexes the hypotheses of frame ``parent_frame`` (see the module notes).
+    ``polished``: each frame's best hypothesis and the smoothed path's carry the pose of
+    :mod:`artipose.polish` (their ``scores`` hold ``d_rough`` and ``d_polished``, px²).
     """
     shape = track.shape
     info = list(frames_info or [])
@@ -428,6 +430,9 @@ def poses_json(
         "input": None if input_path is None else os.fspath(input_path),
         "beam": config.beam,
         "side": config.side,
+        # the poses of each frame's best hypothesis and of the smoothed path's were polished
+        # (artipose.polish): their scores hold d_rough and d_polished
+        "polished": config.polish is not None,
         "units": {
             "pose": "wrist px, angles radians",
             "palm": "wrist px, phi psi chi degrees",

@@ -1,0 +1,172 @@
+"""A pixel polish of stage 1's chosen poses (beyond the thesis).
+
+Stage 1 scores candidates by part (sec. 2.6): the palm by its overhang, a finger by its
+protrusion's tip and axis or, without one, by its own overhang; fingers 2-5 bend with
+equal flexion angles (sec. 2.5.1). A finger with no protrusion is then free anywhere
+inside the silhouette, and the silhouette it leaves uncovered counts only in the
+whole-hand re-ranking. The polish takes one chosen pose and lowers the whole hand's pixel
+disagreement with the silhouette,
+
+    d(θ) = |model(θ) \\ S| + |S ∩ H \\ model(θ)|   (px², on a grid of ``step_px``)
+
+the model's pixels outside the silhouette ``S`` plus the silhouette's pixels on the hand's
+side ``H`` of the wrist line (the starting pose's, so that the arm does not count) that
+the model leaves uncovered, by coordinate descent: per pass, a line search of each of
+the palm's five parameters, a grid over the thumb's CMC flexion, CMC abduction and
+distal flexion (MCP = IP, as the tracker's thumb), then a line search of each of fingers
+2-5 along its equal flexion. Every grid holds the current pose, so ``d`` never grows;
+every angle stays within its joint range (:func:`artipose.hand.pose_limits`). The
+abductions of fingers 2-5 are left as they are.
+
+``PolishConfig.finger_split`` searches fingers 2-5 on a grid over MCP and PIP flexion
+instead (the DIP at ``dip_ratio`` of the PIP, the hand's coupling). Measured on the four
+simulated scenarios, it gives slightly lower keypoint errors but higher joint-angle
+errors: with the tracker's phalanx lengths off by up to 15 %, the split bends a finger to
+put its joints where the wrong lengths cannot, so it is not the default.
+
+:class:`artipose.rough.RoughTracker` polishes the poses of its output
+(:attr:`artipose.rough.TrackConfig.polish`): each frame's hypothesis on the smoothed path
+and its best one. The search itself and its predictions use the unpolished beam, so the
+polish changes what a track reports, not how it tracks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .hand import HandShape, palm_rotation, pose_limits
+from .render import batch_window, image_window, render_masks
+
+__all__ = ["PolishConfig", "disagreement", "polish_pose"]
+
+_DEG = np.pi / 180.0
+
+
+@dataclass(frozen=True)
+class PolishConfig:
+    """Settings of :func:`polish_pose` (angles in degrees, lengths in px).
+
+    ``palm_steps``: the line-search step of the wrist's ``u``, ``v`` and of ``phi``,
+    ``psi``, ``chi``, each searched ``palm_reach`` steps either way; ``finger_step`` and
+    ``finger_reach``: the MCP-PIP grid of fingers 2-5; ``thumb_steps`` and ``thumb_reach``:
+    the thumb's grid over CMC flexion, CMC abduction and distal flexion;
+    ``finger_split``: fingers 2-5 on the MCP-PIP grid (the DIP at ``dip_ratio`` of the
+    PIP), or, when False, along their equal flexion only (the tracker's own restriction).
+    """
+
+    step_px: float = 2.0
+    passes: int = 2
+    palm_steps: tuple[float, float, float, float, float] = (1.0, 1.0, 2.0, 3.0, 3.0)
+    palm_reach: int = 3
+    finger_step: float = 6.0
+    finger_reach: int = 2
+    thumb_steps: tuple[float, float, float] = (5.0, 5.0, 6.0)
+    thumb_reach: int = 1
+    dip_ratio: float = 2.0 / 3.0
+    finger_split: bool = False
+
+    def __post_init__(self) -> None:
+        if self.step_px <= 0 or self.passes < 0:
+            raise ValueError("step_px must be > 0 and passes >= 0")
+        if min(self.palm_reach, self.finger_reach, self.thumb_reach) < 0:
+            raise ValueError("the reaches must be >= 0")
+
+
+def _hand_side(reference: NDArray[np.float64], u: NDArray, v: NDArray) -> NDArray[np.bool_]:
+    """(len(v), len(u)) the grid points on the hand's side of ``reference``'s wrist line."""
+    axis = palm_rotation(reference[2:5])[:2, 1]
+    axis = axis / max(float(np.hypot(*axis)), 1e-9)
+    return ((u[None, :] - reference[0]) * axis[0] + (v[:, None] - reference[1]) * axis[1]) >= 0.0
+
+
+def disagreement(
+    shape: HandShape,
+    poses: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    reference: NDArray[np.float64],
+    step_px: float = 2.0,
+) -> NDArray[np.float64]:
+    """(N,) the pixel disagreement ``d`` (module notes, px²) of ``poses`` (N, 25) with the
+    silhouette ``mask`` (H, W), the hand's side taken from ``reference`` (25,). Counted on
+    the grid of the whole frame's multiples of ``step_px`` (an integer spacing is exact);
+    the model is rendered only in a window around the poses."""
+    poses = np.atleast_2d(np.asarray(poses, float))
+    reference = np.asarray(reference, float)
+    h, w = mask.shape
+    full = image_window(w, h, max(1, int(round(step_px))))
+    fu, fv = full.points()
+    sil_full = mask[np.rint(fv).astype(int)[:, None], np.rint(fu).astype(int)[None, :]]
+    on_side = int((sil_full & _hand_side(reference, fu, fv)).sum())
+    win = batch_window(shape, poses, step=full.step, margin=3.0)
+    model = render_masks(shape, poses, win, single=True)
+    u, v = win.points()
+    cols, rows = np.rint(u).astype(int), np.rint(v).astype(int)
+    okc, okr = (cols >= 0) & (cols < w), (rows >= 0) & (rows < h)
+    sil = np.zeros((len(v), len(u)), bool)
+    sil[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
+    inside = np.zeros_like(sil)
+    inside[np.ix_(okr, okc)] = True
+    side = _hand_side(reference, u, v) & inside
+    over = (model & ~sil[None]).sum(axis=(1, 2))
+    covered = (model & (sil & side)[None]).sum(axis=(1, 2))
+    return (over + on_side - covered).astype(float) * full.step * full.step
+
+
+def _block(
+    pose: NDArray[np.float64], cols: list[int], steps: NDArray[np.float64], reach: int
+) -> NDArray[np.float64]:
+    """(G, 25): ``pose`` first, then the full grid ``pose[cols] + k * steps``, |k| <= reach."""
+    offs = np.arange(-reach, reach + 1)
+    grid = np.stack(np.meshgrid(*[offs * s for s in steps], indexing="ij"), -1)
+    grid = grid.reshape(-1, len(cols))
+    cand = np.repeat(pose[None], len(grid) + 1, axis=0)
+    cand[1:, cols] += grid
+    return cand
+
+
+def polish_pose(
+    shape: HandShape,
+    pose: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    config: PolishConfig | None = None,
+) -> tuple[NDArray[np.float64], float, float]:
+    """Polish ``pose`` (25,) against the silhouette ``mask`` (module notes).
+
+    Returns the polished pose (25,) and the disagreement ``d`` (px²) before and after.
+    """
+    config = config or PolishConfig()
+    start = np.asarray(pose, float).copy()
+    lim = pose_limits()
+    current = start.copy()
+    first = float(disagreement(shape, current[None], mask, start, config.step_px)[0])
+    best = first
+
+    def choose(cand: NDArray[np.float64]) -> None:
+        nonlocal current, best
+        cand[:, 5:] = np.clip(cand[:, 5:], lim[5:, 0], lim[5:, 1])
+        d = disagreement(shape, cand, mask, start, config.step_px)
+        i = int(np.argmin(d))  # the current pose is row 0: d never grows
+        if d[i] < best:
+            current, best = cand[i].copy(), float(d[i])
+
+    palm_steps = np.array(config.palm_steps) * np.array([1, 1, _DEG, _DEG, _DEG])
+    for _ in range(config.passes):
+        for k in range(5):
+            choose(_block(current, [k], palm_steps[k : k + 1], config.palm_reach))
+        thumb = _block(current, [5, 6, 7], np.array(config.thumb_steps) * _DEG, config.thumb_reach)
+        thumb[1:, 8] = thumb[1:, 7]
+        choose(thumb)
+        for f in range(1, 5):
+            b = 5 + 4 * f
+            step = config.finger_step * _DEG
+            if config.finger_split:
+                cand = _block(current, [b, b + 2], np.array([step, step]), config.finger_reach)
+                cand[1:, b + 3] = config.dip_ratio * np.clip(cand[1:, b + 2], lim[b + 2, 0], None)
+            else:
+                cand = _block(current, [b], np.array([step]), config.finger_reach)
+                cand[1:, b + 2] = cand[1:, b + 3] = cand[1:, b]
+            choose(cand)
+    return current, first, best
