@@ -58,7 +58,7 @@ class PolishConfig:
     """
 
     step_px: float = 2.0
-    passes: int = 2
+    passes: int = 3
     palm_steps: tuple[float, float, float, float, float] = (1.0, 1.0, 2.0, 3.0, 3.0)
     palm_reach: int = 3
     finger_step: float = 6.0
@@ -91,28 +91,40 @@ def disagreement(
 ) -> NDArray[np.float64]:
     """(N,) the pixel disagreement ``d`` (module notes, px²) of ``poses`` (N, 25) with the
     silhouette ``mask`` (H, W), the hand's side taken from ``reference`` (25,). Counted on
-    the grid of the whole frame's multiples of ``step_px`` (an integer spacing is exact);
-    the model is rendered only in a window around the poses."""
-    poses = np.atleast_2d(np.asarray(poses, float))
+    the grid of the whole frame's multiples of ``step_px`` (rounded to an integer); the
+    model is rendered only in a window around the poses."""
     reference = np.asarray(reference, float)
-    h, w = mask.shape
-    full = image_window(w, h, max(1, int(round(step_px))))
-    fu, fv = full.points()
-    sil_full = mask[np.rint(fv).astype(int)[:, None], np.rint(fu).astype(int)[None, :]]
-    on_side = int((sil_full & _hand_side(reference, fu, fv)).sum())
-    win = batch_window(shape, poses, step=full.step, margin=3.0)
-    model = render_masks(shape, poses, win, single=True)
-    u, v = win.points()
-    cols, rows = np.rint(u).astype(int), np.rint(v).astype(int)
-    okc, okr = (cols >= 0) & (cols < w), (rows >= 0) & (rows < h)
-    sil = np.zeros((len(v), len(u)), bool)
-    sil[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
-    inside = np.zeros_like(sil)
-    inside[np.ix_(okr, okc)] = True
-    side = _hand_side(reference, u, v) & inside
-    over = (model & ~sil[None]).sum(axis=(1, 2))
-    covered = (model & (sil & side)[None]).sum(axis=(1, 2))
-    return (over + on_side - covered).astype(float) * full.step * full.step
+    return _Scorer(shape, mask, reference, step_px)(poses)
+
+
+class _Scorer:
+    """:func:`disagreement` for one silhouette and reference, the frame's count of
+    silhouette points on the hand's side computed once."""
+
+    def __init__(self, shape: HandShape, mask, reference, step_px: float) -> None:
+        self.shape, self.mask, self.reference = shape, mask, reference
+        h, w = mask.shape
+        full = image_window(w, h, max(1, int(round(step_px))))
+        self.step = full.step
+        fu, fv = full.points()
+        sil = mask[np.rint(fv).astype(int)[:, None], np.rint(fu).astype(int)[None, :]]
+        self.on_side = int((sil & _hand_side(reference, fu, fv)).sum())
+
+    def __call__(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
+        poses = np.atleast_2d(np.asarray(poses, float))
+        mask, step = self.mask, self.step
+        h, w = mask.shape
+        win = batch_window(self.shape, poses, step=step, margin=3.0)
+        model = render_masks(self.shape, poses, win, single=True)
+        u, v = win.points()
+        cols, rows = np.rint(u).astype(int), np.rint(v).astype(int)
+        okc, okr = (cols >= 0) & (cols < w), (rows >= 0) & (rows < h)
+        sil = np.zeros((len(v), len(u)), bool)
+        sil[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
+        side = _hand_side(self.reference, u, v)
+        over = (model & ~sil[None]).sum(axis=(1, 2))
+        covered = (model & (sil & side)[None]).sum(axis=(1, 2))
+        return (over + self.on_side - covered).astype(float) * step * step
 
 
 def _block(
@@ -140,33 +152,61 @@ def polish_pose(
     config = config or PolishConfig()
     start = np.asarray(pose, float).copy()
     lim = pose_limits()
+    score = _Scorer(shape, mask, start, config.step_px)
     current = start.copy()
-    first = float(disagreement(shape, current[None], mask, start, config.step_px)[0])
+    first = float(score(current[None])[0])
     best = first
+
+    def scored(cand: NDArray[np.float64]) -> NDArray[np.float64]:
+        cand[:, 5:] = np.clip(cand[:, 5:], lim[5:, 0], lim[5:, 1])
+        return score(cand)
 
     def choose(cand: NDArray[np.float64]) -> None:
         nonlocal current, best
-        cand[:, 5:] = np.clip(cand[:, 5:], lim[5:, 0], lim[5:, 1])
-        d = disagreement(shape, cand, mask, start, config.step_px)
+        d = scored(cand)
         i = int(np.argmin(d))  # the current pose is row 0: d never grows
         if d[i] < best:
             current, best = cand[i].copy(), float(d[i])
 
     palm_steps = np.array(config.palm_steps) * np.array([1, 1, _DEG, _DEG, _DEG])
+    step = config.finger_step * _DEG
     for _ in range(config.passes):
+        before_pass = best
+        # the palm: every single-parameter move in one batch, the best one taken
+        palm = [current[None]]
         for k in range(5):
-            choose(_block(current, [k], palm_steps[k : k + 1], config.palm_reach))
+            palm.append(_block(current, [k], palm_steps[k : k + 1], config.palm_reach)[1:])
+        choose(np.concatenate(palm))
         thumb = _block(current, [5, 6, 7], np.array(config.thumb_steps) * _DEG, config.thumb_reach)
         thumb[1:, 8] = thumb[1:, 7]
         choose(thumb)
+        # fingers 2-5: their moves in one batch, each finger's best taken together when
+        # that lowers d further than the best single move (they barely overlap)
+        blocks, owner = [current[None]], [-1]
         for f in range(1, 5):
             b = 5 + 4 * f
-            step = config.finger_step * _DEG
             if config.finger_split:
                 cand = _block(current, [b, b + 2], np.array([step, step]), config.finger_reach)
                 cand[1:, b + 3] = config.dip_ratio * np.clip(cand[1:, b + 2], lim[b + 2, 0], None)
             else:
                 cand = _block(current, [b], np.array([step]), config.finger_reach)
                 cand[1:, b + 2] = cand[1:, b + 3] = cand[1:, b]
-            choose(cand)
+            blocks.append(cand[1:])
+            owner += [f] * (len(cand) - 1)
+        cand = np.concatenate(blocks)
+        d = scored(cand)
+        owner_arr = np.array(owner)
+        joint = current.copy()
+        for f in range(1, 5):
+            idx = np.flatnonzero(owner_arr == f)
+            if len(idx) and d[idx].min() < d[0]:
+                cols = 5 + 4 * f + np.arange(4)
+                joint[cols] = cand[idx[np.argmin(d[idx])], cols]
+        i = int(np.argmin(d))
+        if d[i] < best:
+            current, best = cand[i].copy(), float(d[i])
+        if not np.array_equal(joint, current):
+            choose(np.stack([current, joint]))
+        if best == before_pass:  # a pass that moved nothing: the next would not either
+            break
     return current, first, best
