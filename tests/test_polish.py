@@ -124,10 +124,12 @@ def test_the_tracker_polishes_its_output_but_tracks_on_the_beam_it_found():
             assert ha.posterior == hb.posterior and ha.parent == hb.parent
             if j in touched:
                 assert hb.scores["d_polished"] <= hb.scores["d_rough"]
+                np.testing.assert_array_equal(hb.found, ha.pose)
+                np.testing.assert_array_equal(hb.searched_pose, ha.pose)
                 moved += int(not np.array_equal(ha.pose, hb.pose))
             else:
                 np.testing.assert_array_equal(ha.pose, hb.pose)
-                assert "d_polished" not in hb.scores
+                assert "d_polished" not in hb.scores and hb.found is None
     assert moved > 0
     # the polish is computed once: a second result() gives the same poses
     again = polished.result()

@@ -111,9 +111,12 @@ def test_no_polish_reports_the_poses_the_search_found(main_run, small_dir, tmp_p
     for f in polished["frames"]:
         marked = {j for j, h in enumerate(f["hypotheses"]) if "d_polished" in h["scores"]}
         assert marked == ({0, f["best"]} if f["hypotheses"] else set())
+        for j, h in enumerate(f["hypotheses"]):
+            assert ("found_pose" in h) == (j in marked)
         for j in marked:
             sc = f["hypotheses"][j]["scores"]
             assert sc["d_polished"] <= sc["d_rough"]
+            assert len(f["hypotheses"][j]["found_pose"]) == 25
     code, _, _ = track(str(small_dir), "--out", str(tmp_path / "plain"), "--no-polish")
     assert code == 0
     plain = poses(tmp_path / "plain")

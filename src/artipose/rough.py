@@ -177,13 +177,21 @@ class Hypothesis:
     """One kept candidate: pose (25,), posterior ``P(theta_j | x)`` (eq. 2.11), the index
     of the hypothesis it was predicted from at the last earlier frame that has hypotheses
     (None at a start), and
-    the part scores and feature assignment (finger -> protrusion index or -1)."""
+    the part scores and feature assignment (finger -> protrusion index or -1).
+    ``found``: the pose as the search found it, where :attr:`pose` was polished
+    (:meth:`RoughTracker.result`); None where it was not."""
 
     pose: NDArray[np.float64]
     posterior: float
     parent: int | None
     scores: dict[str, float]
     assignment: tuple[int, ...]
+    found: NDArray[np.float64] | None = None
+
+    @property
+    def searched_pose(self) -> NDArray[np.float64]:
+        """The pose as the search found it (:attr:`found`, or :attr:`pose` if unpolished)."""
+        return self.pose if self.found is None else self.found
 
 
 @dataclass(frozen=True)
@@ -1228,7 +1236,10 @@ class RoughTracker:
             pose, before, after, seconds = self._polished[key]
             spent += seconds
             hyps[j] = replace(
-                h, pose=pose, scores={**h.scores, "d_rough": before, "d_polished": after}
+                h,
+                pose=pose,
+                found=h.pose,
+                scores={**h.scores, "d_rough": before, "d_polished": after},
             )
         return replace(fr, hypotheses=tuple(hyps), seconds=fr.seconds + spent)
 

@@ -275,6 +275,9 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     A kept hypothesis of frame ``k`` turns the *right* way when its ``psi`` differs from the
     first estimated frame's best ``psi`` by more than :data:`DIRECTION_MARGIN_DEG` with the
     true sign, the *wrong* way when by more than that against it (in between: neither).
+    The beam's counts compare the poses the search found (``Hypothesis.searched_pose``,
+    before any polish); the smoothed path and the per-frame best compare their reported
+    poses with the first frame's reported one.
     Returns per frame the counts ``right`` and ``wrong`` (lists, None where a frame has no
     hypotheses), ``first_both_frame`` (the first frame where both ways are kept; None if
     never), ``both_frames`` (how many frames keep both), ``last_wrong_frame`` (the last
@@ -289,11 +292,13 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     first = next((k for k, fr in enumerate(track.frames) if fr.hypotheses), None)
     if first is None:
         return None
-    pose0 = _best_pose(track, first, "smoothed")
-    psi0 = float((pose0 if pose0 is not None else _best_pose(track, first, "per_frame"))[3])
+    fr0 = track.frames[first]
+    j0 = track.best[first] if 0 <= track.best[first] < len(fr0.hypotheses) else 0
+    psi_reported = float(fr0.hypotheses[j0].pose[3])
+    psi_searched = float(fr0.hypotheses[j0].searched_pose[3])
     margin = math.radians(DIRECTION_MARGIN_DEG)
 
-    def way(pose: NDArray[np.float64]) -> int:
+    def way(pose: NDArray[np.float64], psi0: float = psi_reported) -> int:
         d = (float(pose[3]) - psi0) * sign
         return 1 if d > margin else (-1 if d < -margin else 0)
 
@@ -304,7 +309,7 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
             right.append(None)
             wrong.append(None)
             continue
-        ways = [way(h.pose) for h in fr.hypotheses]
+        ways = [way(h.searched_pose, psi_searched) for h in fr.hypotheses]
         right.append(ways.count(1))
         wrong.append(ways.count(-1))
     both = [k for k, (r, w) in enumerate(zip(right, wrong, strict=True)) if r and w]
@@ -375,7 +380,8 @@ def poses_json(
     degrees; ``keypoints`` (21, 2) image (u, v) px in ``keypoint_names`` order.
     ``parent`` indexes the hypotheses of frame ``parent_frame`` (see the module notes).
     ``polished``: each frame's best hypothesis and the smoothed path's carry the pose of
-    :mod:`artipose.polish` (their ``scores`` hold ``d_rough`` and ``d_polished``, px²).
+    :mod:`artipose.polish` (their ``scores`` hold ``d_rough`` and ``d_polished``, px², and
+    ``found_pose`` the pose the search found).
     """
     shape = track.shape
     info = list(frames_info or [])
@@ -399,6 +405,8 @@ def poses_json(
                     "assignment": list(h.assignment),
                 }
             )
+            if h.found is not None:  # polished: the pose the search found
+                hyps[-1]["found_pose"] = h.found
         best = int(track.best[k]) if k < len(track.best) else -1
         if not 0 <= best < len(fr.hypotheses):
             best = -1
