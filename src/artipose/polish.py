@@ -51,8 +51,10 @@ class PolishConfig:
 
     ``palm_steps``: the line-search step of the wrist's ``u``, ``v`` and of ``phi``,
     ``psi``, ``chi``, each searched ``palm_reach`` steps either way; ``finger_step`` and
-    ``finger_reach``: the MCP-PIP grid of fingers 2-5; ``thumb_steps`` and ``thumb_reach``:
-    the thumb's grid over CMC flexion, CMC abduction and distal flexion;
+    ``finger_reach``: the steps of fingers 2-5 (along their equal flexion, or on both axes
+    of the MCP-PIP grid); ``thumb_steps`` and ``thumb_reach``: the thumb's grid over CMC
+    flexion, CMC abduction and distal flexion; ``passes``: at most this many rounds (it
+    stops after a round that moved nothing);
     ``finger_split``: fingers 2-5 on the MCP-PIP grid (the DIP at ``dip_ratio`` of the
     PIP), or, when False, along their equal flexion only (the tracker's own restriction).
     """
