@@ -107,14 +107,15 @@ def finger_ambiguity(
 
 # ----------------------------------------------------------------------------- the command
 def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:
-    from .hand import keypoints as kps
-    from .track import LOST_THRESHOLD, simulate_and_track
+    from .handsim import truth_json
+    from .track import LOST_THRESHOLD, _frame_errors, simulate_and_track
 
     name, seed, samples, tolerance = job
     seq, track = simulate_and_track(name, seed)
     rng = np.random.default_rng([seed, 20261221])
     palm = seq.shape.palm_length
-    true_kp = kps(seq.shape, seq.poses)[..., :2]
+    true_kp = keypoints(seq.shape, seq.poses)[..., :2]
+    errors = _frame_errors(track, truth_json(seq), "smoothed")
     rows = []
     for k in range(seq.frames):
         amb = [
@@ -131,14 +132,12 @@ def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:
             "tracker": None,
             "lost": None,
         }
-        fr = track.frames[k] if k < len(track.frames) else None
-        j = track.best[k] if fr is not None else -1
-        if track.shape is not None and fr is not None and 0 <= j < len(fr.hypotheses):
-            est = kps(track.shape, fr.hypotheses[j].pose)[..., :2]
-            err = float(np.linalg.norm(est - true_kp[k], axis=-1).mean() / palm)
+        if k < len(errors) and errors[k]["rel"] is not None:
+            h = track.frames[k].hypotheses[track.best[k]]
+            est = keypoints(track.shape, h.pose)[..., :2]
             row["tracker"] = finger_shares(est, true_kp[k], palm).tolist()
-            row["featureless"] = [a < 0 for a in fr.hypotheses[j].assignment]
-            row["lost"] = err > LOST_THRESHOLD
+            row["featureless"] = [a < 0 for a in h.assignment]
+            row["lost"] = errors[k]["rel"] > LOST_THRESHOLD
         rows.append(row)
     return {"scenario": name, "seed": seed, "samples": samples, "tolerance_px": tolerance,
             "frames": rows}  # fmt: skip

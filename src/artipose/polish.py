@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hand import HandShape, palm_rotation, pose_limits
-from .render import batch_window, image_window, render_masks
+from .render import batch_window, image_window, render_masks, sample_mask
 
 __all__ = ["PolishConfig", "disagreement", "polish_pose"]
 
@@ -108,22 +108,16 @@ class _Scorer:
         h, w = mask.shape
         full = image_window(w, h, max(1, int(round(step_px))))
         self.step = full.step
-        fu, fv = full.points()
-        sil = mask[np.rint(fv).astype(int)[:, None], np.rint(fu).astype(int)[None, :]]
-        self.on_side = int((sil & _hand_side(reference, fu, fv)).sum())
+        sil = sample_mask(mask, full)
+        self.on_side = int((sil & _hand_side(reference, *full.points())).sum())
 
     def __call__(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
         poses = np.atleast_2d(np.asarray(poses, float))
-        mask, step = self.mask, self.step
-        h, w = mask.shape
+        step = self.step
         win = batch_window(self.shape, poses, step=step, margin=3.0)
         model = render_masks(self.shape, poses, win, single=True)
-        u, v = win.points()
-        cols, rows = np.rint(u).astype(int), np.rint(v).astype(int)
-        okc, okr = (cols >= 0) & (cols < w), (rows >= 0) & (rows < h)
-        sil = np.zeros((len(v), len(u)), bool)
-        sil[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
-        side = _hand_side(self.reference, u, v)
+        sil = sample_mask(self.mask, win)
+        side = _hand_side(self.reference, *win.points())
         over = (model & ~sil[None]).sum(axis=(1, 2))
         covered = (model & (sil & side)[None]).sum(axis=(1, 2))
         return (over + self.on_side - covered).astype(float) * step * step
@@ -163,9 +157,9 @@ def polish_pose(
         cand[:, 5:] = np.clip(cand[:, 5:], lim[5:, 0], lim[5:, 1])
         return score(cand)
 
-    def choose(cand: NDArray[np.float64]) -> None:
+    def choose(cand: NDArray[np.float64], d: NDArray[np.float64] | None = None) -> None:
         nonlocal current, best
-        d = scored(cand)
+        d = scored(cand) if d is None else d
         i = int(np.argmin(d))  # the current pose is row 0: d never grows
         if d[i] < best:
             current, best = cand[i].copy(), float(d[i])
@@ -204,9 +198,7 @@ def polish_pose(
             if len(idx) and d[idx].min() < d[0]:
                 cols = 5 + 4 * f + np.arange(4)
                 joint[cols] = cand[idx[np.argmin(d[idx])], cols]
-        i = int(np.argmin(d))
-        if d[i] < best:
-            current, best = cand[i].copy(), float(d[i])
+        choose(cand, d)
         if not np.array_equal(joint, current):
             choose(np.stack([current, joint]))
         if best == before_pass:  # a pass that moved nothing: the next would not either

@@ -40,6 +40,7 @@ __all__ = [
     "palm_window",
     "palm_halfplanes",
     "render_masks",
+    "sample_mask",
     "render_labels",
     "projected_keypoints",
     "projected_axes",
@@ -417,6 +418,18 @@ def _capsule_fill(
     hit = ex * ex + ey * ey <= np.repeat(r2[cap], counts)
     cell = (cap // n_seg * h + row) * w  # start of the span's mask row
     mask.reshape(-1)[np.repeat(cell, counts)[hit] + col[hit]] = True
+
+
+def sample_mask(mask: NDArray[np.bool_], window: Window) -> NDArray[np.bool_]:
+    """The silhouette at the window's pixel centres (nearest pixel; outside = False)."""
+    u, v = window.points()
+    cols = np.rint(u).astype(int)
+    rows = np.rint(v).astype(int)
+    okc = (cols >= 0) & (cols < mask.shape[1])
+    okr = (rows >= 0) & (rows < mask.shape[0])
+    out = np.zeros((len(rows), len(cols)), bool)
+    out[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
+    return out
 
 
 def render_masks(

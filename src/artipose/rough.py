@@ -62,6 +62,7 @@ from .render import (
     palm_halfplanes,
     palm_window,
     render_masks,
+    sample_mask,
 )
 from .silhouette import FeatureConfig, Features, Protrusion, SilhouetteError, extract_features
 
@@ -224,18 +225,6 @@ class Track:
 # ---------------------------------------------------------------------------------------
 # Part scores (sec. 2.6) — pure functions on arrays
 # ---------------------------------------------------------------------------------------
-
-
-def sample_mask(mask: NDArray[np.bool_], window: Window) -> NDArray[np.bool_]:
-    """The silhouette at the window's pixel centres (nearest pixel; outside = False)."""
-    u, v = window.points()
-    cols = np.rint(u).astype(int)
-    rows = np.rint(v).astype(int)
-    okc = (cols >= 0) & (cols < mask.shape[1])
-    okr = (rows >= 0) & (rows < mask.shape[0])
-    out = np.zeros((len(rows), len(cols)), bool)
-    out[np.ix_(okr, okc)] = mask[np.ix_(rows[okr], cols[okc])]
-    return out
 
 
 def _dilate_square(masks: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -1223,7 +1212,6 @@ class RoughTracker:
         if stored is None or not fr.hypotheses:
             return fr
         bits, size = stored
-        mask = np.unpackbits(bits, count=size[0] * size[1]).reshape(size).astype(bool)
         hyps = list(fr.hypotheses)
         spent = 0.0
         for j in sorted({0, on_path} & set(range(len(hyps)))):
@@ -1231,6 +1219,7 @@ class RoughTracker:
             key = (k, h.pose.tobytes())
             if key not in self._polished:
                 t0 = time.perf_counter()
+                mask = np.unpackbits(bits, count=size[0] * size[1]).reshape(size).astype(bool)
                 pose, before, after = polish_pose(self.shape, h.pose, mask, self.config.polish)
                 self._polished[key] = (pose, before, after, time.perf_counter() - t0)
             pose, before, after, seconds = self._polished[key]

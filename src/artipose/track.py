@@ -56,7 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hand import ANGLE_NAMES, KEYPOINT_NAMES, HandShape, palm_rotation
-from .rough import FrameResult, RoughTracker, Track, TrackConfig
+from .rough import FrameResult, Hypothesis, RoughTracker, Track, TrackConfig
 
 __all__ = [
     "LOST_THRESHOLD",
@@ -153,15 +153,17 @@ def _parent_frames(track: Track) -> list[int | None]:
     return out
 
 
+def _best_hypothesis(track: Track, k: int, which: str) -> Hypothesis | None:
+    """Frame ``k``'s hypothesis on the ``'smoothed'`` path or its ``'per_frame'`` best."""
+    fr = track.frames[k]
+    j = track.best[k] if which == "smoothed" else 0
+    return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None
+
+
 def _best_pose(track: Track, k: int, which: str) -> NDArray[np.float64] | None:
     """The pose of frame ``k`` on the ``'smoothed'`` path or the ``'per_frame'`` best."""
-    fr = track.frames[k]
-    if not fr.hypotheses:
-        return None
-    j = track.best[k] if which == "smoothed" else 0
-    if not 0 <= j < len(fr.hypotheses):
-        return None
-    return fr.hypotheses[j].pose
+    h = _best_hypothesis(track, k, which)
+    return None if h is None else h.pose
 
 
 def _rotation_angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -292,10 +294,9 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     first = next((k for k, fr in enumerate(track.frames) if fr.hypotheses), None)
     if first is None:
         return None
-    fr0 = track.frames[first]
-    j0 = track.best[first] if 0 <= track.best[first] < len(fr0.hypotheses) else 0
-    psi_reported = float(fr0.hypotheses[j0].pose[3])
-    psi_searched = float(fr0.hypotheses[j0].searched_pose[3])
+    h0 = _best_hypothesis(track, first, "smoothed") or _best_hypothesis(track, first, "per_frame")
+    psi_reported = float(h0.pose[3])
+    psi_searched = float(h0.searched_pose[3])
     margin = math.radians(DIRECTION_MARGIN_DEG)
 
     def way(pose: NDArray[np.float64], psi0: float = psi_reported) -> int:
