@@ -108,9 +108,10 @@ def test_equal_flexion_mode_keeps_fingers_two_to_five_on_their_equal_flexion():
     assert abs(pose[13] - 0.6) < abs(start[13] - 0.6)
 
 
-def test_the_tracker_polishes_its_output_but_tracks_on_the_beam_it_found():
+def test_the_output_polish_changes_what_is_reported_not_how_it_tracks():
     seq = make_hand_sequence("finger-bend", 1)
-    plain, polished = RoughTracker(TrackConfig(polish=None)), RoughTracker(TrackConfig())
+    plain = RoughTracker(TrackConfig(polish=None, search_polish=None))
+    polished = RoughTracker(TrackConfig(search_polish=None))
     for mask in seq.masks[:6]:
         plain.step(mask)
         polished.step(mask)
@@ -136,3 +137,41 @@ def test_the_tracker_polishes_its_output_but_tracks_on_the_beam_it_found():
     for fb, fc in zip(b.frames, again.frames, strict=True):
         for hb, hc in zip(fb.hypotheses, fc.hypotheses, strict=True):
             np.testing.assert_array_equal(hb.pose, hc.pose)
+
+
+@pytest.mark.parametrize("beam", [1, 5])
+def test_the_best_hypothesis_polished_in_the_search_joins_the_beam(beam):
+    """TrackConfig.search_polish: at every searched frame the beam's first hypothesis is
+    the polish of the best one found, and (beam > 1, where the two differ) the found one
+    follows with the same posterior; the beam keeps at most ``beam`` hypotheses, its
+    posteriors sum to 1, and the output polish leaves these hypotheses as they are."""
+    seq = make_hand_sequence("random", 2)
+    tracker = RoughTracker(TrackConfig(beam=beam))
+    twins = 0
+    for k, mask in enumerate(seq.masks[:8]):
+        fr = tracker.step(mask)
+        hyps = fr.hypotheses
+        assert 1 <= len(hyps) <= beam
+        assert abs(sum(h.posterior for h in hyps) - 1.0) < 1e-9
+        if fr.status != "ok":
+            assert k == 0 and all(h.found is None for h in hyps)
+            continue
+        first = hyps[0]
+        assert first.found is not None
+        again, before, after = polish_pose(tracker.shape, first.found, mask)
+        np.testing.assert_array_equal(first.pose, again)
+        assert first.scores["d_rough"] == before and first.scores["d_polished"] == after
+        assert after <= before
+        assert all(h.found is None for h in hyps[1:])
+        if len(hyps) > 1 and np.array_equal(hyps[1].pose, first.found):
+            twins += 1
+            assert hyps[1].posterior == pytest.approx(first.posterior, rel=1e-12)
+            assert hyps[1].parent == first.parent
+    if beam == 1:
+        assert twins == 0
+    else:
+        assert twins > 0
+    out = tracker.result()
+    for fr_step, fr_out in zip(tracker.frames, out.frames, strict=True):
+        if fr_step.status == "ok":
+            np.testing.assert_array_equal(fr_out.hypotheses[0].pose, fr_step.hypotheses[0].pose)

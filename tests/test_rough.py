@@ -7,6 +7,7 @@ ancestry by construction.
 """
 
 import math
+from dataclasses import replace
 
 import mpmath
 import numpy as np
@@ -1163,3 +1164,62 @@ def test_every_finger_alternative_is_judged_as_a_whole_hand():
         counts[choices] = judged
     assert all(n > 0 for n in counts[1])
     assert sum(counts[1]) < sum(counts[2]) < sum(counts[3])
+
+
+def test_rest_abduction_is_a_normal_prior_on_the_spread_of_fingers_two_to_five():
+    """TrackConfig.rest_abduction multiplies N(0, sigma^2) of each abduction of fingers 2-5
+    into the mixture prior (and leaves the thumb alone): the log prior of poses that differ
+    only in one abduction differs by the normal log density, as scipy computes it."""
+    from artipose.rough import Hypothesis
+
+    poses = np.repeat(open_pose((150.0, 160.0))[None], 4, axis=0)
+    poses[1, 14] = 0.15  # middle finger's abduction
+    poses[2, 22] = -0.3  # little finger's
+    poses[3, 6] = 0.3  # the thumb's CMC abduction
+    prior = {}
+    for sigma in (0.0, 0.2):
+        cfg = TrackConfig(rest_abduction=sigma)
+        tracker = RoughTracker(cfg)
+        tracker.shape = default_hand(60.0)
+        tracker._sigma = _sigmas(tracker.shape, cfg)
+        tracker._history = [(Hypothesis(poses[0], 1.0, None, {}, (0, 1, 2, 3, 4)),)]
+        preds = tracker._predictions()
+        prior[sigma], _ = tracker._log_prior(poses, preds, np.arange(25))
+    gain = prior[0.2] - prior[0.0]
+    normal = stats.norm(0.0, 0.2)
+    expected = [0.0, normal.logpdf(0.15) - normal.logpdf(0.0)]
+    expected += [normal.logpdf(-0.3) - normal.logpdf(0.0), 0.0]
+    np.testing.assert_allclose(gain - gain[0], expected, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("fallback", [True, False])
+def test_a_wrist_feature_that_jumps_does_not_drag_the_palm(fallback, seed, monkeypatch):
+    """The palm grid is anchored where the observed wrist moved (the arm's cut); with
+    ``wrist_fallback`` a second grid at the prediction's own wrist is searched when the two
+    are more than a translation step apart. A cut that jumps 20 px up the arm for a few
+    frames (as when the palm turns edge-on) then leaves the wrist nearer the hand's than the
+    jumped one; without the fallback the palm follows the jump."""
+    seq = make_hand_sequence("finger-bend", seed)
+    real = rough.extract_features
+    jump = {"on": False}
+
+    def shifted(mask, *args, **kwargs):
+        feats = real(mask, *args, **kwargs)
+        if jump["on"] and feats.wrist is not None:
+            feats = replace(feats, wrist=feats.wrist + np.array([0.0, -20.0]))
+        return feats
+
+    monkeypatch.setattr(rough, "extract_features", shifted)
+    tracker = RoughTracker(TrackConfig(wrist_fallback=fallback, search_polish=None))
+    errors = []
+    for k, mask in enumerate(seq.masks[:9]):
+        jump["on"] = k >= 5
+        fr = tracker.step(mask)
+        if k >= 5:
+            wrist = fr.hypotheses[0].pose[:2]
+            errors.append(float(np.linalg.norm(wrist - seq.poses[k, :2])))
+    if fallback:
+        assert max(errors) < 10.0
+    else:
+        assert max(errors) > 10.0

@@ -651,7 +651,7 @@ def _track_config(args: argparse.Namespace):
     """Stage 1's settings from ``--no-polish`` (the rest are the defaults)."""
     from .rough import TrackConfig
 
-    return TrackConfig(polish=None) if args.no_polish else TrackConfig()
+    return TrackConfig(polish=None, search_polish=None) if args.no_polish else TrackConfig()
 
 
 def _tracking_options(parser: argparse.ArgumentParser) -> None:
@@ -675,7 +675,8 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-polish",
         action="store_true",
-        help="report stage 1's poses as the search found them, without the pixel polish",
+        help="track and report stage 1's poses as its search finds them, without the "
+        "pixel polish (in the beam or in the output)",
     )
 
 

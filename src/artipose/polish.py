@@ -26,8 +26,9 @@ put its joints where the wrong lengths cannot, so it is not the default.
 
 :class:`artipose.rough.RoughTracker` polishes the poses of its output
 (:attr:`artipose.rough.TrackConfig.polish`): each frame's hypothesis on the smoothed path
-and its best one. The search itself and its predictions use the unpolished beam, so the
-polish changes what a track reports, not how it tracks.
+and its best one. Inside the search (:attr:`artipose.rough.TrackConfig.search_polish`)
+each frame's best hypothesis is polished as well, and the polished pose joins the beam
+beside the one found, so that the next frame's predictions start from both.
 """
 
 from __future__ import annotations

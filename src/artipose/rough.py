@@ -164,6 +164,16 @@ class TrackConfig:
     kernel: str = "auto"  # the featureless-finger overhang: "numba", "numpy" or "auto"
     # the pixel polish of the output's poses (artipose.polish; beyond the thesis); None: off
     polish: PolishConfig | None = field(default_factory=PolishConfig)
+    # ... and of each frame's best hypothesis inside the search: its polished pose joins
+    # the beam beside the found one, so that predictions start from both (see step)
+    search_polish: PolishConfig | None = field(default_factory=PolishConfig)
+    # a second palm grid with the wrist where it was (the last estimate's) when the
+    # observed wrist's move and the predicted one differ by more than a translation step
+    # (beyond the thesis: with the palm turned edge-on, the arm's cut slides up into it)
+    wrist_fallback: bool = True
+    # sigma (rad) of a static prior N(0, sigma^2) on the abduction of fingers 2-5, the
+    # hand's rest spread, multiplied into every finger prior (beyond the thesis); 0: off
+    rest_abduction: float = 0.2
 
     def __post_init__(self) -> None:
         if self.beam < 1:
@@ -1184,11 +1194,41 @@ class RoughTracker:
                 for p, x in zip(preds, w, strict=True)
             )
             status, note = "coasting", f"{note}; kept the prediction"
+        if status == "ok" and self.config.search_polish is not None:
+            hyps = self._with_polished(hyps, mask)
         if feats.wrist is not None:
             self._last_wrist = feats.wrist
         res = FrameResult(index, status, hyps, count, time.perf_counter() - t0, note, feats)
         self._history.append(hyps)
         return self._record(res)
+
+    def _with_polished(self, hyps: tuple[Hypothesis, ...], mask) -> tuple[Hypothesis, ...]:
+        """The beam with its best hypothesis' polish (beyond the thesis).
+
+        The polished pose (:func:`artipose.polish.polish_pose` with
+        :attr:`TrackConfig.search_polish`) comes first, with half the best one's posterior;
+        the found pose follows with the other half, and the rest of the beam after them,
+        the last one dropped to keep ``beam`` hypotheses. Where the two are one hypothesis
+        (:meth:`_same`), or with ``beam`` 1, the polished pose replaces the found one. The
+        polish fits the whole hand to the silhouette, but it may also bend fingers to hide
+        a palm that lags the motion; the found pose's lineage keeps the search's own
+        answer alive until the images tell the two apart."""
+        h0 = hyps[0]
+        pose, before, after = polish_pose(self.shape, h0.pose, mask, self.config.search_polish)
+        polished = replace(
+            h0,
+            pose=pose,
+            found=h0.pose,
+            scores={**h0.scores, "d_rough": before, "d_polished": after},
+        )
+        kp = keypoints(self.shape, np.stack([pose, h0.pose]))[..., :2]
+        if self.config.beam == 1 or self._same(kp[0], kp[1], pose, h0.pose):
+            return (polished, *hyps[1:])
+        half = h0.posterior / 2
+        beam = [replace(polished, posterior=half), replace(h0, posterior=half)]
+        beam += hyps[1 : self.config.beam - 1]
+        total = sum(h.posterior for h in beam)
+        return tuple(replace(h, posterior=h.posterior / total) for h in beam)
 
     def result(self) -> Track:
         """The frames so far and the smoothed best path (fig. 2.30).
@@ -1196,8 +1236,8 @@ class RoughTracker:
         With :attr:`TrackConfig.polish`, each frame's hypothesis on the smoothed path and
         its best hypothesis carry the polished pose (:func:`artipose.polish.polish_pose`;
         their scores gain ``d_rough`` and ``d_polished``, the pixel disagreement before
-        and after, and the frame's ``seconds`` the polish's time); the others, and the
-        beam the search goes on from, are left as found.
+        and after, and the frame's ``seconds`` the polish's time); one already polished in
+        the search (:meth:`_with_polished`) is left as it is, and so are the others.
         """
         parents = [[h.parent for h in fr.hypotheses] for fr in self.frames]
         best = backtrack(parents, 0) if self.frames else []
@@ -1216,6 +1256,8 @@ class RoughTracker:
         spent = 0.0
         for j in sorted({0, on_path} & set(range(len(hyps)))):
             h = hyps[j]
+            if h.found is not None:  # polished inside the search already
+                continue
             key = (k, h.pose.tobytes())
             if key not in self._polished:
                 t0 = time.perf_counter()
@@ -1376,7 +1418,18 @@ class RoughTracker:
                     blocks[b], p.pose[b : b + 4], sig[b : b + 4], vlim, self.config.surprise
                 )
             terms[i] = t
+        for b in fingers:
+            terms += self._rest_log_prior(blocks[b], b)
         return _logaddexp_rows(terms), np.argmax(terms, axis=0)
+
+    def _rest_log_prior(self, block: NDArray[np.float64], b: int) -> NDArray[np.float64]:
+        """(N,) the static log prior of the finger angles ``block`` (N, 4) whose first
+        column is pose column ``b``: ``-a² / (2 sigma²)`` of the abduction ``a`` of fingers
+        2-5 (:attr:`TrackConfig.rest_abduction`, up to a constant), 0 for the thumb."""
+        s = self.config.rest_abduction
+        if s <= 0 or b == 5:
+            return np.zeros(len(block))
+        return -0.5 * (block[:, 1] / s) ** 2
 
     def _grid_log_prior(
         self, grids: list[list[NDArray[np.float64]]], preds: list[_Prediction]
@@ -1470,20 +1523,30 @@ class RoughTracker:
         palm_dims = np.arange(5)
         grid_axes: list[list[NDArray[np.float64]]] = []
         steps_by_pred = []
-        for p in preds:
+        grid_pred: list[int] = []
+        for i, p in enumerate(preds):
             steps = self._steps_at(p.pose)  # eq. 2.3's D at this prediction
             steps_by_pred.append(steps)
-            centre = self._anchor(p, feats, restart)
-            axes = []
-            for k in range(5):
-                half = cfg.neighbourhood * self._sigma[k]
-                if k < 2:
-                    half = min(half, cfg.translation_steps * steps[k])  # around the anchor
-                axes.append(_grid(centre[k], steps[k], half, *self._limits[k]))
-            grid_axes.append(axes)
-        # The palm candidates: the 'ij' meshes of these axes, one per prediction, one after
-        # the other. A candidate is its grid point with the finger angles of the prediction
-        # whose grid it is on; grid points and poses are made only for the palms visited.
+            centres = [self._anchor(p, feats, restart)]
+            if cfg.wrist_fallback and np.any(
+                np.abs(centres[0][:2] - p.pose[:2]) > cfg.translation_steps * steps[:2]
+            ):  # the observed move and the predicted one disagree by more than the grid
+                held = p.pose.copy()
+                held[:2] = p.last[:2]  # the wrist where it was
+                centres.append(held)
+            for centre in centres:
+                axes = []
+                for k in range(5):
+                    half = cfg.neighbourhood * self._sigma[k]
+                    if k < 2:
+                        half = min(half, cfg.translation_steps * steps[k])  # around the anchor
+                    axes.append(_grid(centre[k], steps[k], half, *self._limits[k]))
+                grid_axes.append(axes)
+                grid_pred.append(i)
+        # The palm candidates: the 'ij' meshes of these axes, one per prediction (two where
+        # the wrist is also held where it was), one after the other. A candidate is its
+        # grid point with the finger angles of the prediction whose grid it is on; grid
+        # points and poses are made only for the palms visited.
         lp_palm, gen = self._grid_log_prior(grid_axes, preds)
         keep = np.flatnonzero(lp_palm > _LOG_TINY / 2)
         lp_palm = lp_palm[keep]
@@ -1495,7 +1558,7 @@ class RoughTracker:
         ends = np.cumsum([int(np.prod(sh)) for sh in shapes])
         starts = ends - [int(np.prod(sh)) for sh in shapes]
         source = np.searchsorted(ends, flat, side="right")
-        pred_poses = np.array([p.pose for p in preds])
+        pred_poses = np.array([preds[i].pose for i in grid_pred])
 
         def palms_at(chunk: slice) -> NDArray[np.float64]:
             block = pred_poses[source[chunk]]
@@ -1791,6 +1854,7 @@ class RoughTracker:
                 finger_log_prior(
                     par, pred[b : b + 4], sig[b : b + 4], cfg.neighbourhood, cfg.surprise
                 )
+                + self._rest_log_prior(par, b)
             )
             cells.append(steps[b : b + 4])
         return (

@@ -442,6 +442,9 @@ def poses_json(
         # the poses of each frame's best hypothesis and of the smoothed path's were polished
         # (artipose.polish): their scores hold d_rough and d_polished
         "polished": config.polish is not None,
+        # each frame's best hypothesis was polished inside the search too, its polished
+        # pose kept in the beam beside the found one (TrackConfig.search_polish)
+        "polished_in_beam": config.search_polish is not None,
         "units": {
             "pose": "wrist px, angles radians",
             "palm": "wrist px, phi psi chi degrees",
