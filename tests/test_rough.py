@@ -25,13 +25,14 @@ from artipose.hand import (
     POSE_SIZE,
     default_hand,
     finger_chain,
+    keypoints,
     open_pose,
     palm_plate,
     palm_rotation,
     pose_limits,
 )
 from artipose.handsim import make_hand_sequence
-from artipose.render import Window
+from artipose.render import Window, render_masks
 from artipose.rough import (
     _LOG_TINY,
     RoughTracker,
@@ -1223,3 +1224,30 @@ def test_a_wrist_feature_that_jumps_does_not_drag_the_palm(fallback, seed, monke
         assert max(errors) < 10.0
     else:
         assert max(errors) > 10.0
+
+
+def test_the_flat_hand_turned_either_way_about_its_own_axes_has_one_outline():
+    """Seen orthographically, the hand at (phi, psi, chi) and at (phi, -psi, -chi) is the
+    hand mirrored in its own plane, then seen with its depth reversed. The palm plate and
+    straight fingers 2-5 lie in that plane: their image keypoints, and the palm's outline,
+    are the same both ways. A bent finger (or the thumb, which leaves the plane) is not."""
+    shape = default_hand(60.0)
+    win = Window(0.0, 0.0, 320, 240)
+    plane = [0, *range(5, 21)]  # the wrist and fingers 2-5
+    for psi, chi in [(0.5, 0.0), (0.0, 0.6), (-0.4, 0.3)]:
+        pose = open_pose((160.0, 200.0), 0.2)
+        pose[3:5] = psi, chi
+        flip = pose.copy()
+        flip[3:5] = -psi, -chi
+        kp = keypoints(shape, np.stack([pose, flip]))[..., :2]
+        np.testing.assert_allclose(kp[0, plane], kp[1, plane], atol=1e-9)
+        # the plate's corners: its two faces trade places, its image is the same
+        va, vb = palm_plate(shape, np.stack([pose, flip])).reshape(2, -1, 3)[..., :2]
+        gap = np.linalg.norm(va[:, None] - vb[None], axis=-1).min(axis=1)
+        assert gap.max() < 1e-9
+        a, b = (render_masks(shape, p[None], win)[0] for p in (pose, flip))
+        assert (a ^ b).sum() > 0  # the thumb
+        bent, bent_flip = pose.copy(), flip.copy()
+        bent[[13, 15, 16]] = bent_flip[[13, 15, 16]] = 0.9  # the middle finger bent
+        kp = keypoints(shape, np.stack([bent, bent_flip]))[..., :2]
+        assert np.linalg.norm(kp[0, 12] - kp[1, 12]) > 3.0  # its tip
