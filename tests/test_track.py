@@ -474,3 +474,42 @@ def test_bench_stage1_section(tmp_path):
         with pytest.raises(SystemExit) as stop, contextlib.redirect_stderr(io.StringIO()):
             bench.main([*argv, "--no-pin"])
         assert stop.value.code == 2
+
+
+def test_settings_can_be_changed_from_the_evaluation_command(capsys, tmp_path):
+    """``python -m artipose.track --set NAME=VALUE``: literals and ``none`` reach the
+    tracker; an unknown name, a bad literal or a bad value is a usage error."""
+    from artipose.track import main, parse_overrides, simulate_and_track
+
+    assert parse_overrides(["rest_abduction=0.1", "polish=none", "sigma_palm=(0.1, 0.2, 0.1)"]) == {
+        "rest_abduction": 0.1,
+        "polish": None,
+        "sigma_palm": (0.1, 0.2, 0.1),
+    }
+    for bad in ("beam=1", "nonsense=1", "rest_abduction", "momentum=abc", "polish=1"):
+        with pytest.raises(ValueError, match="--set"):
+            parse_overrides([bad])
+    _, plain = simulate_and_track(
+        "finger-bend", 0, overrides={"polish": None, "search_polish": None}
+    )
+    _, default = simulate_and_track("finger-bend", 0)
+    assert all(h.found is None for fr in plain.frames[:6] for h in fr.hypotheses)
+    assert any(h.found is not None for fr in default.frames[:6] for h in fr.hypotheses)
+    out = tmp_path / "m.json"
+    code = main(
+        [
+            "--scenarios",
+            "finger-bend",
+            "--seeds",
+            "0",
+            "--set",
+            "search_polish=none",
+            "--json",
+            str(out),
+        ]
+    )
+    assert code == 0 and out.exists()
+    assert "total finger-bend" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as err:
+        main(["--set", "side=up"])
+    assert err.value.code == 2

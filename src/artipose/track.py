@@ -750,23 +750,26 @@ def run_track(
 # ----------------------------------------------------------------------------- evaluation
 
 
-def simulate_and_track(name: str, seed: int, beam: int = 5):
-    """Simulate scenario ``name`` with ``seed`` (in memory) and track it with the default
-    tracker at ``beam``: ``(HandSequence, Track)``."""
+def simulate_and_track(
+    name: str, seed: int, beam: int = 5, overrides: dict[str, Any] | None = None
+):
+    """Simulate scenario ``name`` with ``seed`` (in memory) and track it at ``beam`` with
+    the default tracker, or with the :class:`TrackConfig` fields ``overrides`` changed:
+    ``(HandSequence, Track)``."""
     from .handsim import make_hand_sequence
 
     seq = make_hand_sequence(name, seed)
-    tracker = RoughTracker(TrackConfig(beam=beam))
+    tracker = RoughTracker(TrackConfig(beam=beam, **(overrides or {})))
     for mask in seq.masks:
         tracker.step(mask)
     return seq, tracker.result()
 
 
-def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
+def _evaluate_one(job: tuple[str, int, int, dict[str, Any]]) -> dict[str, Any]:
     from .handsim import truth_json
 
-    name, seed, beam = job
-    seq, track = simulate_and_track(name, seed, beam)
+    name, seed, beam, overrides = job
+    seq, track = simulate_and_track(name, seed, beam, overrides)
     return evaluate_track(track, truth_json(seq), beam=beam)
 
 
@@ -776,11 +779,43 @@ def evaluate_scenarios(
     beams: Sequence[int] = (5,),
     jobs: int = 1,
     progress: bool = True,
+    overrides: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """``metrics.json`` of the default tracker on every simulated (scenario, seed, beam),
-    simulated in memory; ``jobs`` worker processes."""
-    work = [(n, s, b) for b in beams for n in scenarios for s in seeds]
+    """``metrics.json`` of the tracker (the defaults, or the :class:`TrackConfig` fields
+    ``overrides`` changed) on every simulated (scenario, seed, beam), simulated in memory;
+    ``jobs`` worker processes."""
+    TrackConfig(**(overrides or {}))  # a bad override fails here, before any work
+    work = [(n, s, b, dict(overrides or {})) for b in beams for n in scenarios for s in seeds]
     return map_jobs(_evaluate_one, work, jobs, progress)
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``NAME=VALUE`` strings to :class:`TrackConfig` fields: VALUE a Python literal
+    (``0.1``, ``True``, ``(0.07, 0.14, 0.09)``) or ``none``; for ``polish`` and
+    ``search_polish`` only ``none`` (off). Raises ValueError naming what is wrong."""
+    import ast
+    from dataclasses import fields
+
+    known = {f.name for f in fields(TrackConfig)} - {"beam", "features"}
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or name not in known:
+            raise ValueError(
+                f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(known))}"
+            )
+        if text.strip().lower() == "none":
+            value = None
+        elif name in ("polish", "search_polish"):
+            raise ValueError(f"--set {item!r}: {name} takes only 'none' (off)")
+        else:
+            try:
+                value = ast.literal_eval(text.strip())
+            except (ValueError, SyntaxError):
+                raise ValueError(f"--set {item!r}: {text!r} is not a Python literal") from None
+        out[name] = value
+    return out
 
 
 def map_jobs(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int, progress: bool) -> list:
@@ -812,8 +847,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--beams", nargs="+", type=int, default=[5])
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", help="also write the metrics to this file")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="change a TrackConfig field from its default (repeatable), e.g. "
+        "--set rest_abduction=0.1 --set search_polish=none",
+    )
     args = parser.parse_args(argv)
-    rows = evaluate_scenarios(args.scenarios, args.seeds, args.beams, args.jobs)
+    try:
+        overrides = parse_overrides(args.set)
+        TrackConfig(**overrides)
+    except (ValueError, TypeError) as err:
+        parser.error(str(err))
+    rows = evaluate_scenarios(
+        args.scenarios, args.seeds, args.beams, args.jobs, overrides=overrides
+    )
     print(
         f"{'scenario':17s} {'seed':>4s} {'beam':>4s} {'rel (smoothed)':>14s} "
         f"{'lost':>4s} {'rel (per frame)':>15s} {'lost':>4s} {'s/frame':>7s}"
@@ -826,6 +876,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{pf['mean_keypoint_error_rel']:15.3f} {pf['lost_frames']:4d} "
             f"{m['seconds_per_frame']:7.3f}"
         )
+    for beam in args.beams:  # one line per scenario: what a comparison of settings needs
+        for name in args.scenarios:
+            sel = [m for m in rows if m["scenario"] == name and m["beam"] == beam]
+            lost = [m["smoothed"]["lost_frames"] for m in sel]
+            rel = [m["smoothed"]["mean_keypoint_error_rel"] for m in sel]
+            ang = [m["smoothed"]["mean_joint_angle_error_deg"] for m in sel]
+            print(
+                f"total {name:17s} beam {beam}: lost {sum(lost)} over {len(sel)} seeds, "
+                f"mean rel {np.mean(rel):.3f}, mean angle {np.mean(ang):.1f} deg"
+            )
     if args.json:
         from .output import write_json
 
