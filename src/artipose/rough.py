@@ -189,8 +189,9 @@ class Hypothesis:
     of the hypothesis it was predicted from at the last earlier frame that has hypotheses
     (None at a start), and
     the part scores and feature assignment (finger -> protrusion index or -1).
-    ``found``: the pose as the search found it, where :attr:`pose` was polished
-    (:meth:`RoughTracker.result`); None where it was not."""
+    ``found``: the pose as the search found it, where :attr:`pose` was polished (in the
+    beam, :meth:`RoughTracker._with_polished`, or for the output,
+    :meth:`RoughTracker.result`); None where it was not."""
 
     pose: NDArray[np.float64]
     posterior: float
@@ -203,6 +204,14 @@ class Hypothesis:
     def searched_pose(self) -> NDArray[np.float64]:
         """The pose as the search found it (:attr:`found`, or :attr:`pose` if unpolished)."""
         return self.pose if self.found is None else self.found
+
+
+def _polished(h: Hypothesis, pose: NDArray[np.float64], before: float, after: float) -> Hypothesis:
+    """``h`` with its polished ``pose``, the pose it had as :attr:`Hypothesis.found` and
+    the disagreement ``before`` and ``after`` the polish (px²) in its scores."""
+    return replace(
+        h, pose=pose, found=h.pose, scores={**h.scores, "d_rough": before, "d_polished": after}
+    )
 
 
 @dataclass(frozen=True)
@@ -1214,15 +1223,12 @@ class RoughTracker:
         a palm that lags the motion; the found pose's lineage keeps the search's own
         answer alive until the images tell the two apart."""
         h0 = hyps[0]
-        pose, before, after = polish_pose(self.shape, h0.pose, mask, self.config.search_polish)
-        polished = replace(
-            h0,
-            pose=pose,
-            found=h0.pose,
-            scores={**h0.scores, "d_rough": before, "d_polished": after},
-        )
+        polished = _polished(h0, *polish_pose(self.shape, h0.pose, mask, self.config.search_polish))
+        if self.config.beam == 1:
+            return (polished, *hyps[1:])
+        pose = polished.pose
         kp = keypoints(self.shape, np.stack([pose, h0.pose]))[..., :2]
-        if self.config.beam == 1 or self._same(kp[0], kp[1], pose, h0.pose):
+        if self._same(kp[0], kp[1], pose, h0.pose):
             return (polished, *hyps[1:])
         half = h0.posterior / 2
         beam = [replace(polished, posterior=half), replace(h0, posterior=half)]
@@ -1266,12 +1272,7 @@ class RoughTracker:
                 self._polished[key] = (pose, before, after, time.perf_counter() - t0)
             pose, before, after, seconds = self._polished[key]
             spent += seconds
-            hyps[j] = replace(
-                h,
-                pose=pose,
-                found=h.pose,
-                scores={**h.scores, "d_rough": before, "d_polished": after},
-            )
+            hyps[j] = _polished(h, pose, before, after)
         return replace(fr, hypotheses=tuple(hyps), seconds=fr.seconds + spent)
 
     # -- internals ----------------------------------------------------------------------
