@@ -513,3 +513,36 @@ def test_settings_can_be_changed_from_the_evaluation_command(capsys, tmp_path):
     with pytest.raises(SystemExit) as err:
         main(["--set", "side=up"])
     assert err.value.code == 2
+
+
+def test_the_interval_of_a_total_over_seeds_covers_the_true_total():
+    """``total_interval``: the 95 % bootstrap interval of a total over seeds, checked by
+    Monte Carlo against the true expected total. Poisson counts over 36 seeds: covered
+    about 95 % of the time. Heavy-tailed counts (most seeds 0, a few large, as lost frames
+    on ``random``): the bootstrap's known undercoverage at this size, about 90 %. The
+    interval widens with the spread of the counts; equal counts give the total itself."""
+    from artipose.track import total_interval
+
+    rng = np.random.default_rng(7)
+    n, reps = 36, 300
+    p, mean_lost = 0.4, 14.0  # a seed loses frames with probability p, then ~ geometric
+    draws = {
+        "poisson": (lambda: rng.poisson(5.0, n), n * 5.0, 0.91),
+        "skewed": (
+            lambda: (rng.random(n) < p) * rng.geometric(1.0 / mean_lost, n),
+            n * p * mean_lost,
+            0.85,
+        ),
+    }
+    for draw, expected, least in draws.values():
+        hits = 0
+        for rep in range(reps):
+            lo, hi = total_interval(draw(), seed=rep)
+            assert lo <= hi
+            hits += lo <= expected <= hi
+        assert least <= hits / reps <= 0.99
+    narrow = total_interval([5, 6, 5, 6, 5, 6] * 6)
+    wide = total_interval([0, 0, 0, 0, 0, 33] * 6)
+    assert wide[1] - wide[0] > 5 * (narrow[1] - narrow[0])
+    assert total_interval([3] * 12) == (36.0, 36.0)
+    assert total_interval([]) == (0.0, 0.0)

@@ -68,6 +68,7 @@ __all__ = [
     "DIRECTION_MARGIN_DEG",
     "poses_json",
     "evaluate_scenarios",
+    "total_interval",
 ]
 
 LOST_THRESHOLD = 0.25
@@ -818,6 +819,45 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def total_interval(
+    per_seed: Sequence[float], confidence: float = 0.95, resamples: int = 4000, seed: int = 0
+) -> tuple[float, float]:
+    """The bootstrap interval (``scipy.stats.bootstrap``, BCa, seeds resampled with
+    replacement) of the total of ``per_seed`` (e.g. lost frames, one value per seed):
+    ``(low, high)``. A comparison of two settings whose totals lie inside each other's
+    interval says nothing: on ``random`` the lost frames of one seed range from 0 to 47,
+    so a change of the search moves the total of 12 seeds by tens of frames from chance.
+    For counts that skewed (most seeds 0, a few large) and 36 seeds the 95 % interval
+    covers the expected total about 90 % of the time (``tests/test_track.py``), so it is
+    if anything too narrow. Where every value is the same the interval is that total;
+    where BCa is undefined (a degenerate resample), the percentile interval is used."""
+    from scipy import stats
+
+    values = np.asarray(per_seed, float)
+    if values.size == 0:
+        return (0.0, 0.0)
+    if np.all(values == values[0]):
+        total = float(values.sum())
+        return (total, total)
+    import warnings
+
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+            res = stats.bootstrap(
+                (values,),
+                np.sum,
+                confidence_level=confidence,
+                n_resamples=resamples,
+                method=method,
+                rng=np.random.default_rng(seed),
+            )
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if np.isfinite(lo) and np.isfinite(hi):
+            break
+    return (lo, hi)
+
+
 def map_jobs(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int, progress: bool) -> list:
     """``[fn(w) for w in work]`` in ``jobs`` worker processes (1: in this one), in order,
     with a progress bar on stderr."""
@@ -882,8 +922,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             lost = [m["smoothed"]["lost_frames"] for m in sel]
             rel = [m["smoothed"]["mean_keypoint_error_rel"] for m in sel]
             ang = [m["smoothed"]["mean_joint_angle_error_deg"] for m in sel]
+            lo, hi = total_interval(lost)
             print(
-                f"total {name:17s} beam {beam}: lost {sum(lost)} over {len(sel)} seeds, "
+                f"total {name:17s} beam {beam}: lost {sum(lost)} over {len(sel)} seeds "
+                f"(95 % over seeds {lo:.0f}-{hi:.0f}), "
                 f"mean rel {np.mean(rel):.3f}, mean angle {np.mean(ang):.1f} deg"
             )
     if args.json:
