@@ -47,6 +47,7 @@ import csv
 import math
 import os
 import sys
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -793,7 +794,8 @@ def evaluate_scenarios(
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``NAME=VALUE`` strings to :class:`TrackConfig` fields: VALUE a Python literal
     (``0.1``, ``True``, ``(0.07, 0.14, 0.09)``) or ``none``; for ``polish`` and
-    ``search_polish`` only ``none`` (off). Raises ValueError naming what is wrong."""
+    ``search_polish`` only ``none`` (off). Raises ValueError naming what is wrong (and
+    whatever :class:`TrackConfig` raises for values it does not take)."""
     import ast
     from dataclasses import fields
 
@@ -816,6 +818,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
             except (ValueError, SyntaxError):
                 raise ValueError(f"--set {item!r}: {text!r} is not a Python literal") from None
         out[name] = value
+    TrackConfig(**out)  # a value the tracker does not take fails here
     return out
 
 
@@ -839,8 +842,6 @@ def total_interval(
     if np.all(values == values[0]):
         total = float(values.sum())
         return (total, total)
-    import warnings
-
     for method in ("BCa", "percentile"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", stats.DegenerateDataWarning)
@@ -898,7 +899,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         overrides = parse_overrides(args.set)
-        TrackConfig(**overrides)
     except (ValueError, TypeError) as err:
         parser.error(str(err))
     rows = evaluate_scenarios(
