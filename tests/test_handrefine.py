@@ -173,3 +173,29 @@ def test_finger_truth_and_planes_agree_with_the_model():
 def test_refine_hand_needs_an_initialised_track():
     with pytest.raises(ValueError, match="never initialised"):
         refine_hand(Track((), None, ()))
+
+
+@pytest.mark.parametrize("scenario", ["finger-bend", "random"])
+def test_known_joints_bounds_hold_the_true_lengths(scenario):
+    """With every true joint observed within ±1 px (uniform noise, the bound itself), the
+    final length bounds hold each true phalanx length and stay inside the initial ones."""
+    from artipose.handrefine import refine_known_joints
+
+    seq = make_hand_sequence(scenario, 3, frames=12)
+    model = default_hand(seq.shape.palm_length)
+    init = np.stack([0.75 * model.lengths, 1.25 * model.lengths], axis=-1)
+    rng = np.random.default_rng(5)
+    final = refine_known_joints(seq.shape, seq.poses, init, 1.0, rng)
+    true = seq.shape.lengths
+    assert np.all(final[..., 0] <= true + 1e-9) and np.all(true <= final[..., 1] + 1e-9)
+    assert np.all(final[..., 0] >= init[..., 0] - 1e-9)
+    assert np.all(final[..., 1] <= init[..., 1] + 1e-9)
+
+
+def test_known_joints_needs_a_positive_noise():
+    from artipose.handrefine import refine_known_joints
+
+    seq = make_hand_sequence("finger-bend", 0, frames=2)
+    init = np.stack([0.75 * seq.shape.lengths, 1.25 * seq.shape.lengths], axis=-1)
+    with pytest.raises(ValueError, match="noise"):
+        refine_known_joints(seq.shape, seq.poses, init, 0.0, np.random.default_rng(0))

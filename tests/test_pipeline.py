@@ -15,7 +15,7 @@ import test_report  # tests/ is on the path: the report's page helpers
 from test_track import error_line
 
 from artipose.cli import main
-from artipose.hand import KEYPOINT_NAMES
+from artipose.hand import KEYPOINT_NAMES, default_hand
 from artipose.handsim import load_truth, make_hand_sequence, write_sequence
 from artipose.pipeline import default_sequence, run_pipeline
 
@@ -180,3 +180,58 @@ def test_run_report_in_chromium(result, browser):
     assert s0["charts"] >= 30
     assert all(b > a for a, b in zip(s0["markers"], s3["markers"], strict=True))
     assert browser.execute_script("return window.__errors") == []
+
+
+def test_known_joints_command_reports_containment_and_width(tmp_path):
+    """``python -m artipose.pipeline --known-joints NOISE`` prints and writes the length
+    bounds that stage 2 reaches from the true joints, each run holding its true lengths."""
+    from artipose.pipeline import main as pipeline_main
+
+    path = tmp_path / "known.json"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = pipeline_main(
+            ["--known-joints", "1.5", "--scenarios", "finger-bend", "--seeds", "0"]
+            + ["--joints", "base-tip", "--set", "length_spread=0.2", "--json", str(path)]
+        )
+    assert code == 0
+    data = json.loads(path.read_text())
+    (row,) = data["runs"]
+    assert row["joints"] == "base-tip" and row["contained_fraction"] == 1.0
+    assert path.with_suffix(".png").stat().st_size > 0
+    # the stage-2 setting reached the estimator: initial bounds of ±20 % of the model
+    # hand (the truth is within 15 %)
+    model = default_hand(make_hand_sequence("finger-bend", 0, frames=1).shape.palm_length)
+    assert row["initial_mean_width_px"] == pytest.approx(0.4 * model.lengths.mean())
+    (summary,) = data["summary"]
+    assert 0.0 < summary["width_ratio"] <= 1.0 + 1e-9
+    assert "ratio" in out.getvalue().splitlines()[-1]
+
+
+def test_known_joints_refuses_a_non_positive_noise():
+    from artipose.pipeline import main as pipeline_main
+
+    with contextlib.redirect_stderr(io.StringIO()) as err, pytest.raises(SystemExit) as exc:
+        pipeline_main(["--known-joints", "0"])
+    assert exc.value.code == 2 and "--known-joints must be positive" in err.getvalue()
+
+
+@pytest.mark.parametrize(
+    "item, message",
+    [
+        ("speed=1", "NAME one of root_bound"),
+        ("tip_bound", "expected NAME=VALUE"),
+        ("tip_bound=wide", "'wide' is not a number"),
+        ("angle_change=-1", "finite and non-negative"),
+        ("angle_change=nan", "finite and non-negative"),
+    ],
+)
+def test_stage_two_settings_are_checked(item, message):
+    from artipose.pipeline import main as pipeline_main
+    from artipose.pipeline import parse_refine_overrides
+
+    with pytest.raises(ValueError, match=message):
+        parse_refine_overrides([item])
+    with contextlib.redirect_stderr(io.StringIO()) as err, pytest.raises(SystemExit) as exc:
+        pipeline_main(["--set", item])
+    assert exc.value.code == 2 and message in err.getvalue()

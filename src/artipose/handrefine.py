@@ -39,7 +39,7 @@ from a truth inside the bound.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -73,6 +73,7 @@ __all__ = [
     "fit_problem",
     "fit_track",
     "refine_hand",
+    "refine_known_joints",
 ]
 
 ANGLE_INDEX = (0, 2, 3)  # of a finger's four pose angles: the three flexions
@@ -222,8 +223,6 @@ class HandRefinement:
 
     def refined_shape(self) -> HandShape:
         """Stage 1's hand with each phalanx length at the middle of its final bound."""
-        from dataclasses import replace
-
         fl = self.final_lengths()
         return replace(self.shape, lengths=0.5 * (fl[..., 0] + fl[..., 1]))
 
@@ -513,6 +512,63 @@ def _start(
     lo[lay.r], hi[lay.r] = lengths[:, 0], lengths[:, 1]
     q = _quaternion(finger_planes(shape, pose)[finger])
     return [initial_region(problem, lo, hi, orientation=q, config=config.setmember)]
+
+
+# ----------------------------------------------------------------------------- known joints
+def refine_known_joints(
+    true_shape: HandShape,
+    poses: NDArray[np.float64],
+    lengths: NDArray[np.float64],
+    noise: float,
+    rng: np.random.Generator,
+    joints: Sequence[int] = (0, 1, 2, 3),
+    rules: Mapping[str, Sequence[str]] | None = None,
+    config: HandRefineConfig | None = None,
+    plane_bound: float = 0.05,
+) -> NDArray[np.float64]:
+    """Stage 2 given far more than stage 1 can see: the bound of each phalanx length
+    when the finger's true image joints are observed in every frame.
+
+    A measurement of what the estimator can learn, not a tracker. Per finger, the
+    joints ``joints`` (0 base .. 3 tip) of the true hand ``true_shape`` in the true
+    ``poses`` (T, 25) are observed with uniform noise in ``±noise`` px on each image
+    axis (``noise`` > 0 is also the observation bound); the first region starts at the
+    true finger plane within ``plane_bound`` rad on each component of ``ω``, the true
+    base point within ``noise``, the joint ranges and ``lengths`` (5, 3, 2) px; the
+    motion bounds and estimator settings are ``config``'s. Returns (5, 3, 2) the
+    lower and upper bound of every phalanx length at the last frame.
+    """
+    if not noise > 0:
+        raise ValueError(f"noise must be positive, not {noise!r}")
+    config = config or HandRefineConfig()
+    palm = true_shape.palm_length
+    config = replace(config, tip_bound=noise / palm)
+    poses = np.atleast_2d(np.asarray(poses, dtype=float))
+    lim = pose_limits()
+    seen = np.zeros(4, bool)
+    seen[list(joints)] = True
+    points = hand_points(true_shape, poses)[..., :2]  # (T, 5, 4, 2)
+    points = points + rng.uniform(-noise, noise, points.shape)
+    points[:, :, ~seen] = np.nan
+    out = np.array(lengths, dtype=float)
+    for f, name in enumerate(FINGERS):
+        problem = _problem(f, (rules or {}).get(name, _default_rules(f)), palm, config)
+        lay = problem.layout
+        lo = np.empty(lay.size)
+        hi = np.empty(lay.size)
+        base = hand_points(true_shape, poses[0])[f, 0, :2]
+        lo[lay.t], hi[lay.t] = base - noise, base + noise
+        lo[lay.omega], hi[lay.omega] = -plane_bound, plane_bound
+        fl = lim[5 + 4 * f : 9 + 4 * f][list(ANGLE_INDEX)]
+        lo[lay.theta], hi[lay.theta] = fl[:, 0], fl[:, 1]
+        lo[lay.r], hi[lay.r] = out[f, :, 0], out[f, :, 1]
+        q = _quaternion(finger_planes(true_shape, poses[0])[f])
+        regions = [initial_region(problem, lo, hi, orientation=q, config=config.setmember)]
+        for k in range(len(poses)):
+            regions = step(problem, regions, points[k, f], config.setmember)
+        out[f, :, 0] = np.min([r.lower[lay.r] for r in regions], axis=0)
+        out[f, :, 1] = np.max([r.upper[lay.r] for r in regions], axis=0)
+    return out
 
 
 # ----------------------------------------------------------------------------- truth

@@ -585,13 +585,48 @@ def _load_rules(path: str | os.PathLike[str] | None) -> dict[str, list[str]]:
 
 
 # ----------------------------------------------------------------------------- evaluation
-def _evaluate_one(job: tuple[str, int, int]) -> dict[str, Any]:
+REFINE_FIELDS = (
+    "root_bound",
+    "tip_bound",
+    "line_bound",
+    "length_spread",
+    "orientation_bound",
+    "angle_change",
+    "rotation_change",
+    "root_change",
+)
+
+
+def parse_refine_overrides(items: Sequence[str]) -> dict[str, float]:
+    """``NAME=VALUE`` strings to numeric :class:`HandRefineConfig` fields (one of
+    :data:`REFINE_FIELDS`, VALUE a finite non-negative number). Raises ValueError naming
+    what is wrong."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or name not in REFINE_FIELDS:
+            raise ValueError(
+                f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(REFINE_FIELDS)}"
+            )
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"--set {item!r}: {text.strip()!r} is not a number") from None
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"--set {item!r}: the value must be finite and non-negative")
+        out[name] = value
+    return out
+
+
+def _evaluate_one(job: tuple[str, int, int, Mapping[str, float]]) -> dict[str, Any]:
     from .handsim import truth_json
     from .track import simulate_and_track
 
-    seq, track = simulate_and_track(*job)
+    name, seed, beam, overrides = job
+    seq, track = simulate_and_track(name, seed, beam)
     t0 = time.perf_counter()
-    ref = refine_hand(track, _load_rules(None))
+    ref = refine_hand(track, _load_rules(None), HandRefineConfig(**overrides))
     seconds = (time.perf_counter() - t0) / max(1, len(seq.masks))
     m = evaluate_refinement(track, ref, truth_json(seq))
     m["stage2_seconds_per_frame"] = seconds
@@ -604,12 +639,77 @@ def evaluate_scenarios(
     beam: int = 5,
     jobs: int = 1,
     progress: bool = True,
+    overrides: Mapping[str, float] | None = None,
 ) -> list[dict[str, Any]]:
     """The run's ``metrics.json`` on every simulated (scenario, seed), simulated in
-    memory; ``jobs`` worker processes."""
+    memory; ``jobs`` worker processes; ``overrides``: :class:`HandRefineConfig` fields
+    (:func:`parse_refine_overrides`)."""
     from .track import map_jobs
 
-    return map_jobs(_evaluate_one, [(n, s, beam) for n in scenarios for s in seeds], jobs, progress)
+    o = dict(overrides or {})
+    work = [(n, s, beam, o) for n in scenarios for s in seeds]
+    return map_jobs(_evaluate_one, work, jobs, progress)
+
+
+KNOWN_JOINTS = {"all": (0, 1, 2, 3), "base-tip": (0, 3)}
+
+
+def _known_joints_one(job: tuple[str, int, float, str, Mapping[str, float]]) -> dict[str, Any]:
+    from .hand import default_hand
+    from .handrefine import refine_known_joints
+    from .handsim import make_hand_sequence
+
+    name, seed, noise, joints, overrides = job
+    seq = make_hand_sequence(name, seed)
+    config = HandRefineConfig(**overrides)
+    model = default_hand(seq.shape.palm_length, seq.shape.side)
+    init = np.stack(
+        [
+            model.lengths * (1.0 - config.length_spread),
+            model.lengths * (1.0 + config.length_spread),
+        ],
+        axis=-1,
+    )
+    rng = np.random.default_rng([seed, 7])
+    final = refine_known_joints(
+        seq.shape, seq.poses, init, noise, rng, KNOWN_JOINTS[joints], _load_rules(None), config
+    )
+    true = seq.shape.lengths
+    inside = (final[..., 0] <= true + 1e-9) & (true <= final[..., 1] + 1e-9)
+    width = final[..., 1] - final[..., 0]
+    return {
+        "scenario": name,
+        "seed": seed,
+        "noise_px": noise,
+        "joints": joints,
+        "contained_fraction": float(inside.mean()),
+        "mean_width_px": float(width.mean()),
+        "initial_mean_width_px": float((init[..., 1] - init[..., 0]).mean()),
+        "width_ratio_per_phalanx": (width / (init[..., 1] - init[..., 0])).tolist(),
+    }
+
+
+def evaluate_known_joints(
+    scenarios: Sequence[str],
+    seeds: Sequence[int],
+    noise: float,
+    joints: str = "all",
+    jobs: int = 1,
+    progress: bool = True,
+    overrides: Mapping[str, float] | None = None,
+) -> list[dict[str, Any]]:
+    """Stage 2's length bounds when every frame's true joints are observed within
+    ``±noise`` px (:func:`artipose.handrefine.refine_known_joints`, the packaged rules,
+    :class:`HandRefineConfig`'s motion bounds and ``length_spread``, with ``overrides``)
+    on every simulated (scenario, seed): what the estimator could learn from
+    observations far better than stage 1's. ``joints``: a key of :data:`KNOWN_JOINTS`."""
+    from .track import map_jobs
+
+    if joints not in KNOWN_JOINTS:
+        raise ValueError(f"joints must be one of {', '.join(KNOWN_JOINTS)}, not {joints!r}")
+    o = dict(overrides or {})
+    work = [(n, s, float(noise), joints, o) for n in scenarios for s in seeds]
+    return map_jobs(_known_joints_one, work, jobs, progress)
 
 
 def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -669,8 +769,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--beam", type=int, default=5)
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", help="also write the per-run metrics and the summary here")
+    parser.add_argument(
+        "--known-joints",
+        type=float,
+        nargs="+",
+        metavar="NOISE",
+        help="instead of stage 1, give stage 2 the true image joints within ±NOISE px "
+        "in every frame, for each NOISE (a measurement of what stage 2 can learn); with "
+        "--json, a figure of the width ratios beside it (.png)",
+    )
+    parser.add_argument(
+        "--joints",
+        choices=list(KNOWN_JOINTS),
+        default="all",
+        help="with --known-joints: which joints of each finger are observed",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help=f"change a stage-2 setting (HandRefineConfig): one of {', '.join(REFINE_FIELDS)}",
+    )
     args = parser.parse_args(argv)
-    rows = evaluate_scenarios(args.scenarios, args.seeds, args.beam, args.jobs)
+    try:
+        args.overrides = parse_refine_overrides(args.set)
+    except ValueError as err:
+        parser.error(str(err))
+    if args.known_joints is not None:
+        bad = [v for v in args.known_joints if not v > 0]
+        if bad:
+            parser.error(f"--known-joints must be positive, not {bad[0]:g}")
+        return _main_known_joints(args)
+    rows = evaluate_scenarios(
+        args.scenarios, args.seeds, args.beam, args.jobs, overrides=args.overrides
+    )
     print(
         f"{'scenario':17s} {'seed':>4s} {'contained':>9s} {'width':>6s} {'init':>6s} "
         f"{'angle rough':>11s} {'refined':>8s} {'s/frame (2)':>11s}"
@@ -705,6 +838,110 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .output import write_json
 
         write_json(args.json, {"runs": rows, "summary": summary})
+    sys.stdout.flush()
+    return 0
+
+
+def known_joints_summary(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Per noise level of :func:`evaluate_known_joints`' rows (in their order): runs,
+    containment over every phalanx, mean width against the initial, and the mean width
+    ratio of the proximal, middle and distal phalanges."""
+    out = []
+    for noise in dict.fromkeys(m["noise_px"] for m in rows):
+        sel = [m for m in rows if m["noise_px"] == noise]
+        width = float(np.mean([m["mean_width_px"] for m in sel]))
+        init = float(np.mean([m["initial_mean_width_px"] for m in sel]))
+        per = np.mean([m["width_ratio_per_phalanx"] for m in sel], axis=0)  # (5, 3)
+        out.append(
+            {
+                "noise_px": noise,
+                "runs": len(sel),
+                "length_containment": float(np.mean([m["contained_fraction"] for m in sel])),
+                "mean_width_px": width,
+                "initial_mean_width_px": init,
+                "width_ratio": width / init,
+                "width_ratio_by_phalanx": per.mean(axis=0).tolist(),
+            }
+        )
+    return out
+
+
+def _plot_known_joints(path: Path, summary: Sequence[Mapping[str, Any]], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .output import atomic_path
+
+    noise = [s["noise_px"] for s in summary]
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    ax.plot(noise, [s["width_ratio"] for s in summary], "ko-", label="all phalanges")
+    for j, name in enumerate(("proximal", "middle", "distal")):
+        ax.plot(noise, [s["width_ratio_by_phalanx"][j] for s in summary], ".--", label=name)
+    ax.axhline(0.5, color="r", lw=0.8, ls=":", label="target 0.5")
+    ax.set_xscale("log")
+    ax.set_xticks(noise, [f"{v:g}" for v in noise])
+    ax.minorticks_off()
+    ax.set_ylim(0.0, 1.05)
+    ax.set_xlabel("observation noise of the true joints (±px, log)")
+    ax.set_ylabel("final / initial width of the length bounds")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+
+
+def _main_known_joints(args) -> int:
+    import sys
+
+    rows = []
+    for noise in args.known_joints:
+        rows += evaluate_known_joints(
+            args.scenarios, args.seeds, noise, args.joints, args.jobs, overrides=args.overrides
+        )
+    print(
+        f"{'scenario':17s} {'seed':>4s} {'noise':>5s} {'contained':>9s} {'width':>6s} "
+        f"{'init':>6s} {'ratio':>6s}"
+    )
+    for m in rows:
+        print(
+            f"{m['scenario']:17s} {m['seed']:4d} {m['noise_px']:5g} "
+            f"{m['contained_fraction']:9.2f} {m['mean_width_px']:6.2f} "
+            f"{m['initial_mean_width_px']:6.2f} "
+            f"{m['mean_width_px'] / m['initial_mean_width_px']:6.2f}"
+        )
+    summary = known_joints_summary(rows)
+    for s in summary:
+        print(
+            f"over {s['runs']} runs, joints {args.joints} known within ±{s['noise_px']:g} px: "
+            f"true length inside the final bounds for {s['length_containment']:.1%} of "
+            f"phalanges; mean width {s['mean_width_px']:.2f} px of "
+            f"{s['initial_mean_width_px']:.2f} px initially (ratio {s['width_ratio']:.2f}); "
+            "by phalanx (proximal, middle, distal) "
+            + ", ".join(f"{v:.2f}" for v in s["width_ratio_by_phalanx"])
+        )
+    if args.json:
+        from .output import write_json
+
+        path = Path(args.json)
+        write_json(
+            path,
+            {
+                "joints": args.joints,
+                "overrides": args.overrides,
+                "runs": rows,
+                "summary": summary,
+            },
+        )
+        settings = ", ".join(f"{k}={v:g}" for k, v in args.overrides.items()) or "defaults"
+        _plot_known_joints(
+            path.with_suffix(".png"),
+            summary,
+            f"stage 2 given the true joints ({args.joints}; {len(args.scenarios)} scenarios × "
+            f"{len(args.seeds)} seeds; {settings})",
+        )
     sys.stdout.flush()
     return 0
 
