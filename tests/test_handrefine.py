@@ -192,10 +192,12 @@ def test_known_joints_bounds_hold_the_true_lengths(scenario):
     assert np.all(final[..., 1] <= init[..., 1] + 1e-9)
 
 
-def test_known_joints_needs_a_positive_noise():
+def test_known_joints_needs_a_positive_noise_and_real_joints():
     from artipose.handrefine import refine_known_joints
 
     seq = make_hand_sequence("finger-bend", 0, frames=2)
     init = np.stack([0.75 * seq.shape.lengths, 1.25 * seq.shape.lengths], axis=-1)
     with pytest.raises(ValueError, match="noise"):
         refine_known_joints(seq.shape, seq.poses, init, 0.0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="joints must be among"):
+        refine_known_joints(seq.shape, seq.poses, init, 1.0, np.random.default_rng(0), (0, 4))

@@ -540,6 +540,8 @@ def refine_known_joints(
     """
     if not noise > 0:
         raise ValueError(f"noise must be positive, not {noise!r}")
+    if not joints or any(j not in range(4) for j in joints):
+        raise ValueError(f"joints must be among 0 (base) .. 3 (tip), not {tuple(joints)!r}")
     config = config or HandRefineConfig()
     palm = true_shape.palm_length
     config = replace(config, tip_bound=noise / palm)
