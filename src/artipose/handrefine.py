@@ -549,8 +549,8 @@ def refine_known_joints(
     lim = pose_limits()
     seen = np.zeros(4, bool)
     seen[list(joints)] = True
-    points = hand_points(true_shape, poses)[..., :2]  # (T, 5, 4, 2)
-    points = points + rng.uniform(-noise, noise, points.shape)
+    clean = hand_points(true_shape, poses)[..., :2]  # (T, 5, 4, 2)
+    points = clean + rng.uniform(-noise, noise, clean.shape)
     points[:, :, ~seen] = np.nan
     out = np.array(lengths, dtype=float)
     for f, name in enumerate(FINGERS):
@@ -558,7 +558,7 @@ def refine_known_joints(
         lay = problem.layout
         lo = np.empty(lay.size)
         hi = np.empty(lay.size)
-        base = hand_points(true_shape, poses[0])[f, 0, :2]
+        base = clean[0, f, 0]
         lo[lay.t], hi[lay.t] = base - noise, base + noise
         lo[lay.omega], hi[lay.omega] = -plane_bound, plane_bound
         fl = lim[5 + 4 * f : 9 + 4 * f][list(ANGLE_INDEX)]

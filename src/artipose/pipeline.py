@@ -601,14 +601,11 @@ def parse_refine_overrides(items: Sequence[str]) -> dict[str, float]:
     """``NAME=VALUE`` strings to numeric :class:`HandRefineConfig` fields (one of
     :data:`REFINE_FIELDS`, VALUE a finite non-negative number). Raises ValueError naming
     what is wrong."""
+    from .track import split_override
+
     out: dict[str, float] = {}
     for item in items:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or name not in REFINE_FIELDS:
-            raise ValueError(
-                f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(REFINE_FIELDS)}"
-            )
+        name, text = split_override(item, REFINE_FIELDS)
         try:
             value = float(text)
         except ValueError:

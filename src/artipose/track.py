@@ -791,6 +791,16 @@ def evaluate_scenarios(
     return map_jobs(_evaluate_one, work, jobs, progress)
 
 
+def split_override(item: str, known: Sequence[str]) -> tuple[str, str]:
+    """A ``--set`` item ``NAME=VALUE`` as ``(NAME, VALUE text)``; ValueError listing the
+    ``known`` names (in their order) when it has no ``=`` or NAME is not one of them."""
+    name, sep, text = item.partition("=")
+    name = name.strip()
+    if not sep or name not in known:
+        raise ValueError(f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(known)}")
+    return name, text
+
+
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``NAME=VALUE`` strings to :class:`TrackConfig` fields: VALUE a Python literal
     (``0.1``, ``True``, ``(0.07, 0.14, 0.09)``) or ``none``; for ``polish`` and
@@ -799,15 +809,10 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     import ast
     from dataclasses import fields
 
-    known = {f.name for f in fields(TrackConfig)} - {"beam", "features"}
+    known = sorted({f.name for f in fields(TrackConfig)} - {"beam", "features"})
     out: dict[str, Any] = {}
     for item in items:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or name not in known:
-            raise ValueError(
-                f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(known))}"
-            )
+        name, text = split_override(item, known)
         if text.strip().lower() == "none":
             value = None
         elif name in ("polish", "search_polish"):
