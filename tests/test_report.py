@@ -375,7 +375,8 @@ def test_track_writes_the_report(track_run):
         vals = [h["palm"]["psi"] for h in fr["hypotheses"]]
         assert psi["lower"][k] == [pytest.approx(min(vals))]
         assert psi["upper"][k] == [pytest.approx(max(vals))]
-        assert psi["estimate"][k] == pytest.approx(vals[fr["best"]])
+        # the estimate is the smoothed path's pose (averaged over neighbouring frames)
+        assert psi["estimate"][k] == pytest.approx(poses["smoothed_path"][k]["palm"]["psi"])
         flex = [
             sum(h["angles_deg"][f"index_{j}"] for j in ("mcp_flex", "pip", "dip"))
             for h in fr["hypotheses"]

@@ -57,6 +57,7 @@ from artipose.rough import (
     palm_overhang,
     posterior,
     sample_mask,
+    smooth_path,
     tip_axis_scores,
 )
 from artipose.silhouette import Protrusion
@@ -560,6 +561,77 @@ def beam_trees(draw_):
 def test_backtrack_random_trees(tree):
     parents, last, path = tree
     assert backtrack(parents, last) == path
+
+
+# ---------------------------------------------------------------------------------------
+# smooth_path: the path's poses averaged over neighbouring frames
+# ---------------------------------------------------------------------------------------
+
+
+def test_smooth_path_keeps_a_uniform_motion_and_shrinks_independent_errors():
+    """A pose moving at constant speed stays where it is (the kernel is symmetric); frame
+    errors drawn independently shrink in variance as the Monte Carlo of the weighted mean
+    says, and the two ends (one neighbour) less."""
+    rng = np.random.default_rng(3)
+    T, w = 40, 0.5
+    t = np.arange(T)[:, None]
+    line = 0.01 * t * rng.uniform(-1, 1, 25) + rng.uniform(-1, 1, 25)
+    joined = np.r_[False, np.ones(T - 1, bool)]
+    out = smooth_path(line, joined, w)
+    assert out[1:-1] == pytest.approx(line[1:-1], abs=1e-12)
+    assert not np.allclose(out[[0, -1]], line[[0, -1]])  # an end moves toward its neighbour
+    errors = rng.normal(0.0, 0.05, (400, T, 25))
+    left = np.stack([smooth_path(line + e, joined, w) - line for e in errors])
+    ratio = left.var(axis=(0, 2)) / errors.var(axis=(0, 2))
+    inner = (1 + 2 * w * w) / (1 + 2 * w) ** 2  # var of (w e0 + e1 + w e2) / (1 + 2w)
+    assert ratio[1:-1].mean() == pytest.approx(inner, rel=0.05)
+    assert ratio[[0, -1]].mean() == pytest.approx((1 + w * w) / (1 + w) ** 2, rel=0.1)
+    assert smooth_path(line, joined, 0.0) == pytest.approx(line, abs=0)
+
+
+def test_smooth_path_stops_at_restarts_and_gaps_and_wraps_the_palm_angles():
+    poses = np.zeros((6, 25))
+    poses[:, 0] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0]
+    poses[3] = np.nan  # a frame without a pose
+    joined = np.array([False, True, True, True, True, False])  # frame 5 restarts
+    out = smooth_path(poses, joined, 1.0)
+    assert np.isnan(out[3]).all()
+    assert out[0, 0] == pytest.approx(5.0) and out[1, 0] == pytest.approx(10.0)
+    assert out[2, 0] == pytest.approx(15.0)  # frame 3 has no pose: only frame 1 counts
+    assert out[4, 0] == pytest.approx(40.0) and out[5, 0] == pytest.approx(50.0)
+    # phi across +-pi: the mean of pi - 0.1, -pi + 0.1 and pi - 0.1 is near pi, not 0
+    turn = np.zeros((3, 25))
+    turn[:, 2] = [math.pi - 0.1, -math.pi + 0.1, math.pi - 0.1]
+    turn[:, 5] = [0.1, 0.4, 0.1]  # a finger angle is averaged as it is
+    mid = smooth_path(turn, np.array([False, True, True]), 1.0)[1]
+    assert math.cos(mid[2]) == pytest.approx(math.cos(math.pi - 0.1 / 3), abs=1e-9)
+    assert mid[5] == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="weight"):
+        smooth_path(turn, np.ones(3, bool), -0.5)
+    with pytest.raises(ValueError, match="joined"):
+        smooth_path(turn, np.ones(2, bool), 0.5)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    hnp.arrays(np.float64, (7, 25), elements=st.floats(-1.0, 1.0)),
+    hnp.arrays(np.bool_, 7),
+    st.floats(0.0, 3.0),
+)
+def test_smooth_path_stays_within_its_neighbours(poses, joined, w):
+    """Every averaged value (outside the wrapped palm angles) lies between the smallest
+    and the largest of the frame's own and its joined neighbours' values, so a path inside
+    the joint ranges stays inside them."""
+    out = smooth_path(poses, joined, w)
+    for k in range(7):
+        near = [k]
+        if k > 0 and joined[k]:
+            near.append(k - 1)
+        if k < 6 and joined[k + 1]:
+            near.append(k + 1)
+        cols = np.r_[0:2, 5:25]
+        lo, hi = poses[near][:, cols].min(axis=0), poses[near][:, cols].max(axis=0)
+        assert (out[k, cols] >= lo - 1e-12).all() and (out[k, cols] <= hi + 1e-12).all()
 
 
 # ---------------------------------------------------------------------------------------

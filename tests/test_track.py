@@ -162,8 +162,15 @@ def test_poses_json_is_consistent(main_run, seq):
         assert 0 <= fr["best"] < len(hyps)
         sp = data["smoothed_path"][k]
         assert sp["index"] == k and sp["hypothesis"] == fr["best"]
-        assert sp["keypoints"] == hyps[fr["best"]]["keypoints"]
-        assert sp["angles_deg"] == hyps[fr["best"]]["angles_deg"]
+        # the path's pose: its hypotheses' poses averaged with weights (w, 1, w)
+        w = data["path_smoothing"]
+        near = [j for j in (k - 1, k, k + 1) if 0 <= j < len(frames)]
+        weights = np.array([1.0 if j == k else w for j in near])
+        path = np.array([frames[j]["hypotheses"][frames[j]["best"]]["pose"] for j in near])
+        pose = np.array(sp["pose"])
+        assert pose == pytest.approx(weights @ path / weights.sum())
+        assert np.array(sp["keypoints"])[0] == pytest.approx(pose[:2])
+        assert list(sp["angles_deg"].values()) == pytest.approx(np.degrees(pose[5:]))
         previous = hyps
     # the smoothed path follows parent pointers back from the last frame
     for k in range(len(frames) - 1, 0, -1):

@@ -133,8 +133,8 @@ def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:
             "lost": None,
         }
         if k < len(errors) and errors[k]["rel"] is not None:
-            h = track.frames[k].hypotheses[track.best[k]]
-            est = keypoints(track.shape, h.pose)[..., :2]
+            h = track.path_hypothesis(k)
+            est = keypoints(track.shape, track.path_pose(k))[..., :2]
             row["tracker"] = finger_shares(est, true_kp[k], palm).tolist()
             row["featureless"] = [a < 0 for a in h.assignment]
             row["lost"] = errors[k]["rel"] > LOST_THRESHOLD

@@ -333,10 +333,10 @@ def finger_observations(
 
 # ----------------------------------------------------------------------------- the run
 def _on_path(track: Track, k: int):
-    """Stage 1's hypothesis at frame ``k`` on its smoothed path, None without one."""
-    j = track.best[k]
-    fr = track.frames[k]
-    return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None
+    """Stage 1's hypothesis at frame ``k`` on its smoothed path, with the path's pose
+    (:meth:`artipose.rough.Track.path_pose`); None without one."""
+    h = track.path_hypothesis(k)
+    return None if h is None else replace(h, pose=track.path_pose(k))
 
 
 def _chosen(track: Track, k: int):

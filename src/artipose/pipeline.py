@@ -78,12 +78,9 @@ class PipelineReport:
 # ----------------------------------------------------------------------------- evaluation
 def _refined_poses(track: Track, ref: HandRefinement) -> list[NDArray[np.float64] | None]:
     out: list[NDArray[np.float64] | None] = []
-    for k, fr in enumerate(track.frames):
-        j = track.best[k]
-        if not fr.hypotheses or not 0 <= j < len(fr.hypotheses):
-            out.append(None)
-            continue
-        out.append(ref.refined_pose(k, fr.hypotheses[j].pose))
+    for k in range(len(track.frames)):
+        pose = track.path_pose(k)
+        out.append(None if pose is None else ref.refined_pose(k, pose))
     return out
 
 

@@ -792,7 +792,8 @@ _OVERLAY_NOTES = (
     "Overlay: the input in grey, the model's outline at the smoothed best path's pose in "
     "light blue, its 21 keypoints in red (the true keypoints in green when the input has a "
     "truth.json). Ranges: the spread (min to max) of the beam's hypotheses per frame; "
-    "the line is the smoothed best path; finger flexion is the sum of the finger's three "
+    "the line is the smoothed best path (its poses averaged over neighbouring frames, so "
+    "it may leave the spread); finger flexion is the sum of the finger's three "
     "flexion angles."
 )
 
@@ -930,15 +931,21 @@ def report_from_track(
     upper: dict[tuple[str, str], list[float]] = {key: [] for key in keys}
     est: dict[tuple[str, str], list[float]] = {key: [] for key in keys}
     true: dict[tuple[str, str], list[float]] = {key: [] for key in keys}
+    smoothed = poses.get("smoothed_path") or []
     for k, fr in enumerate(track_frames):
         vals = [_key_values(h) for h in fr["hypotheses"]]
         best = fr.get("best", -1)
+        path = smoothed[k] if k < len(smoothed) else {}
+        if path.get("palm") is not None and 0 <= best < len(vals):
+            path_values = _key_values(path)  # the path's own pose (averaged over frames)
+        else:
+            path_values = vals[best] if 0 <= best < len(vals) else None
         tv = _truth_values(truth_frames[k]["pose"], angle_names) if k < len(truth_frames) else {}
         for key in keys:
             xs = [v[key] for v in vals]
             lower[key].append(min(xs) if xs else math.nan)
             upper[key].append(max(xs) if xs else math.nan)
-            est[key].append(vals[best][key] if 0 <= best < len(vals) else math.nan)
+            est[key].append(path_values[key] if path_values is not None else math.nan)
             true[key].append(tv.get(key, math.nan))
     index = np.arange(n)
     ranges = [
@@ -958,7 +965,6 @@ def report_from_track(
     # frames, captions, hypotheses
     report_frames: list[ReportFrame] = []
     hypotheses: list[list[dict[str, Value]]] = []
-    smoothed = poses.get("smoothed_path") or []
     for k in shown:
         fr = track_frames[k]
         hyps = fr["hypotheses"]

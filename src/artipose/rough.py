@@ -82,6 +82,7 @@ __all__ = [
     "posterior",
     "finger_log_prior",
     "backtrack",
+    "smooth_path",
     "RoughTracker",
 ]
 
@@ -174,10 +175,16 @@ class TrackConfig:
     # sigma (rad) of a static prior N(0, sigma^2) on the abduction of fingers 2-5, the
     # hand's rest spread, multiplied into every finger prior (beyond the thesis); 0: off
     rest_abduction: float = 0.2
+    # the smoothed path's poses averaged with their neighbouring frames' (smooth_path),
+    # each neighbour at this weight against 1 for the frame itself (beyond the thesis);
+    # 0: the on-path hypotheses' own poses
+    path_smoothing: float = 0.5
 
     def __post_init__(self) -> None:
         if self.beam < 1:
             raise ValueError(f"beam must be >= 1, got {self.beam}")
+        if not self.path_smoothing >= 0:
+            raise ValueError(f"path_smoothing must be >= 0, got {self.path_smoothing!r}")
         kernels.resolve(self.kernel)  # an unknown name, or "numba" without Numba, fails here
         if self.side not in ("right", "left"):
             raise ValueError(f"side must be 'right' or 'left', got {self.side!r}")
@@ -234,11 +241,32 @@ class FrameResult:
 @dataclass(frozen=True)
 class Track:
     """A whole sequence: per-frame beams, the hand shape used and the smoothed best path
-    (``best[k]`` indexes ``frames[k].hypotheses``, -1 where the frame has none)."""
+    (``best[k]`` indexes ``frames[k].hypotheses``, -1 where the frame has none).
+
+    ``path_poses`` (T, 25): the path's poses averaged over neighbouring frames
+    (:func:`smooth_path`, :attr:`TrackConfig.path_smoothing`), NaN rows where the path has
+    none; None: the on-path hypotheses' own poses. :meth:`path_pose` reads either."""
 
     frames: tuple[FrameResult, ...]
     shape: HandShape | None
     best: tuple[int, ...]
+    path_poses: NDArray[np.float64] | None = field(default=None, repr=False)
+
+    def path_hypothesis(self, k: int) -> Hypothesis | None:
+        """The hypothesis of frame ``k`` on the smoothed best path (None without one)."""
+        fr = self.frames[k]
+        j = self.best[k] if k < len(self.best) else -1
+        return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None
+
+    def path_pose(self, k: int) -> NDArray[np.float64] | None:
+        """(25,) the smoothed best path's pose at frame ``k``: :attr:`path_poses` where
+        set, else the on-path hypothesis' pose; None where the path has no pose."""
+        h = self.path_hypothesis(k)
+        if h is None:
+            return None
+        if self.path_poses is not None and not np.isnan(self.path_poses[k, 0]):
+            return self.path_poses[k]
+        return h.pose
 
 
 # ---------------------------------------------------------------------------------------
@@ -660,6 +688,50 @@ def backtrack(parents: Sequence[Sequence[int | None]], last: int) -> list[int]:
         path[k] = j
         j = parents[k][j]
     return path
+
+
+PATH_ANGLES = slice(2, 5)  # the palm's phi, psi, chi: averaged as angles (wrapped)
+
+
+def smooth_path(
+    poses: NDArray[np.float64], joined: NDArray[np.bool_], weight: float
+) -> NDArray[np.float64]:
+    """The path's poses averaged over neighbouring frames (beyond the thesis).
+
+    ``poses`` (T, 25), NaN rows where the path has no pose; ``joined`` (T,) whether
+    frame ``k``'s pose continues from frame ``k - 1``'s (False at a (re)start and after a
+    frame without a pose). Each pose becomes the weighted mean of itself (weight 1) and
+    of the joined neighbours either side (``weight`` each): with both, the kernel
+    ``(w, 1, w) / (1 + 2w)``. The palm angles (``phi, psi, chi``) are averaged by their
+    differences wrapped to ``(-pi, pi]``; a mean of poses within the joint ranges stays
+    within them. ``weight`` 0 returns a copy. Backtracking (fig. 2.30) picks one
+    hypothesis a frame, each one polished to its own frame; averaging three frames of a
+    smooth motion takes out part of each frame's independent error.
+    """
+    poses = np.asarray(poses, dtype=float)
+    joined = np.asarray(joined, dtype=bool)
+    if poses.ndim != 2 or joined.shape != (len(poses),):
+        raise ValueError(
+            f"expected poses (T, D) and joined (T,), got {poses.shape} and {joined.shape}"
+        )
+    if not weight >= 0:
+        raise ValueError(f"weight must be >= 0, not {weight!r}")
+    out = poses.copy()
+    if weight == 0 or len(poses) < 2:
+        return out
+    ok = ~np.isnan(poses).any(axis=1)
+    link = joined[1:] & ok[1:] & ok[:-1]  # (T-1,) frames k and k+1 are neighbours
+    diff = np.zeros((2, *poses.shape))  # neighbour - own pose: before (0), after (1)
+    w = np.zeros((2, len(poses)))
+    step = np.where(link[:, None], poses[:-1] - poses[1:], 0.0)
+    step[:, PATH_ANGLES] = (step[:, PATH_ANGLES] + np.pi) % (2 * np.pi) - np.pi
+    diff[0, 1:] = step
+    diff[1, :-1] = -step
+    w[0, 1:] = weight * link
+    w[1, :-1] = weight * link
+    shift = (w[..., None] * diff).sum(axis=0) / (1.0 + w.sum(axis=0))[:, None]
+    out[ok] += shift[ok]
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -1237,7 +1309,8 @@ class RoughTracker:
         return tuple(replace(h, posterior=h.posterior / total) for h in beam)
 
     def result(self) -> Track:
-        """The frames so far and the smoothed best path (fig. 2.30).
+        """The frames so far and the smoothed best path (fig. 2.30), its poses averaged
+        over neighbouring frames (:attr:`TrackConfig.path_smoothing`, :func:`smooth_path`).
 
         With :attr:`TrackConfig.polish`, each frame's hypothesis on the smoothed path and
         its best hypothesis carry the polished pose (:func:`artipose.polish.polish_pose`;
@@ -1250,7 +1323,17 @@ class RoughTracker:
         frames = tuple(self.frames)
         if self.config.polish is not None and self.shape is not None:
             frames = tuple(self._polish_frame(k, fr, best[k]) for k, fr in enumerate(frames))
-        return Track(frames, self.shape, tuple(best))
+        track = Track(frames, self.shape, tuple(best))
+        if self.config.path_smoothing == 0 or not frames:
+            return track
+        poses = np.full((len(frames), 25), np.nan)
+        joined = np.zeros(len(frames), bool)
+        for k in range(len(frames)):
+            h = track.path_hypothesis(k)
+            if h is not None:
+                poses[k] = h.pose
+                joined[k] = h.parent is not None
+        return replace(track, path_poses=smooth_path(poses, joined, self.config.path_smoothing))
 
     def _polish_frame(self, k: int, fr: FrameResult, on_path: int) -> FrameResult:
         """``fr`` with its hypotheses ``on_path`` and 0 polished (see :meth:`result`)."""

@@ -10,7 +10,8 @@ sequence goes on), and writes into DIR, every file atomically:
     note, tracker seconds, candidates scored and the kept hypotheses (posterior, parent,
     pose, palm, finger angles in degrees, the 21 image keypoints, part scores, feature
     assignment), the index of the smoothed best path's hypothesis, and the smoothed path
-    itself (``smoothed_path``).
+    itself (``smoothed_path``: per frame its hypothesis and its pose, averaged over
+    neighbouring frames, :attr:`artipose.rough.TrackConfig.path_smoothing`).
 ``overlay.mp4``, ``overlay.png``
     The input with the outline of the model at the smoothed path's pose and its 21
     keypoints (the true keypoints too when ``truth.json`` is beside INPUT); the PNG is a
@@ -163,7 +164,10 @@ def _best_hypothesis(track: Track, k: int, which: str) -> Hypothesis | None:
 
 
 def _best_pose(track: Track, k: int, which: str) -> NDArray[np.float64] | None:
-    """The pose of frame ``k`` on the ``'smoothed'`` path or the ``'per_frame'`` best."""
+    """The pose of frame ``k`` on the ``'smoothed'`` path (:meth:`Track.path_pose`) or the
+    ``'per_frame'`` best."""
+    if which == "smoothed":
+        return track.path_pose(k)
     h = _best_hypothesis(track, k, which)
     return None if h is None else h.pose
 
@@ -281,7 +285,7 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     true sign, the *wrong* way when by more than that against it (in between: neither).
     The beam's counts compare the poses the search found (``Hypothesis.searched_pose``,
     before any polish); the smoothed path and the per-frame best compare their reported
-    poses with the first frame's reported one.
+    poses with their own first frame's.
     Returns per frame the counts ``right`` and ``wrong`` (lists, None where a frame has no
     hypotheses), ``first_both_frame`` (the first frame where both ways are kept; None if
     never), ``both_frames`` (how many frames keep both), ``last_wrong_frame`` (the last
@@ -320,10 +324,12 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     last_wrong = wrong_at[-1] if wrong_at else None
 
     def wrong_frames(which: str) -> list[int]:
+        start = _best_pose(track, first, which)
+        psi0 = psi_reported if start is None else float(start[3])
         out = []
         for k in range(len(track.frames)):
             pose = _best_pose(track, k, which)
-            if pose is not None and way(pose) == -1:
+            if pose is not None and way(pose, psi0) == -1:
                 out.append(k)
         return out
 
@@ -384,7 +390,11 @@ def poses_json(
     ``parent`` indexes the hypotheses of frame ``parent_frame`` (see the module notes).
     ``polished``: each frame's best hypothesis and the smoothed path's carry the pose of
     :mod:`artipose.polish` (their ``scores`` hold ``d_rough`` and ``d_polished``, px², and
-    ``found_pose`` the pose the search found).
+    ``found_pose`` the pose the search found). ``smoothed_path[k]``: the index of the
+    path's hypothesis at frame k and the path's pose there (``pose``, ``palm``,
+    ``angles_deg``, ``keypoints``; :meth:`artipose.rough.Track.path_pose`: the on-path
+    hypothesis' pose averaged with its neighbours', ``path_smoothing`` the neighbours'
+    weight), all None where the path has no pose.
     """
     shape = track.shape
     info = list(frames_info or [])
@@ -426,17 +436,29 @@ def poses_json(
                 "best": best,
             }
         )
-        if best >= 0:
+        pose = track.path_pose(k) if best >= 0 else None
+        if pose is not None:
             smoothed.append(
                 {
                     "index": k,
                     "hypothesis": best,
-                    "keypoints": hyps[best]["keypoints"],
-                    "angles_deg": hyps[best]["angles_deg"],
+                    "pose": pose,
+                    "palm": _palm(pose),
+                    "angles_deg": _angles_deg(pose),
+                    "keypoints": None if shape is None else _keypoints(shape, pose),
                 }
             )
         else:
-            smoothed.append({"index": k, "hypothesis": None, "keypoints": None, "angles_deg": None})
+            smoothed.append(
+                {
+                    "index": k,
+                    "hypothesis": None,
+                    "pose": None,
+                    "palm": None,
+                    "angles_deg": None,
+                    "keypoints": None,
+                }
+            )
     return {
         "input": None if input_path is None else os.fspath(input_path),
         "beam": config.beam,
@@ -447,6 +469,9 @@ def poses_json(
         # each frame's best hypothesis was polished inside the search too, its polished
         # pose kept in the beam beside the found one (TrackConfig.search_polish)
         "polished_in_beam": config.search_polish is not None,
+        # the smoothed path's poses: each averaged with its neighbouring frames' poses at
+        # this weight (TrackConfig.path_smoothing; 0: the on-path hypotheses' own poses)
+        "path_smoothing": config.path_smoothing,
         "units": {
             "pose": "wrist px, angles radians",
             "palm": "wrist px, phi psi chi degrees",
