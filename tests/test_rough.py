@@ -610,6 +610,8 @@ def test_smooth_path_stops_at_restarts_and_gaps_and_wraps_the_palm_angles():
         smooth_path(turn, np.ones(3, bool), -0.5)
     with pytest.raises(ValueError, match="joined"):
         smooth_path(turn, np.ones(2, bool), 0.5)
+    with pytest.raises(ValueError, match="path_smoothing"):
+        TrackConfig(path_smoothing=-0.5)
 
 
 @settings(max_examples=100, deadline=None)
