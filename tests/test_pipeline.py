@@ -235,3 +235,18 @@ def test_stage_two_settings_are_checked(item, message):
     with contextlib.redirect_stderr(io.StringIO()) as err, pytest.raises(SystemExit) as exc:
         pipeline_main(["--set", item])
     assert exc.value.code == 2 and message in err.getvalue()
+
+
+def test_library_callers_get_a_bad_setting_refused_before_any_work(monkeypatch):
+    """``evaluate_scenarios`` and ``evaluate_known_joints`` refuse an unknown
+    ``HandRefineConfig`` field before they simulate or track anything."""
+    from artipose import pipeline, track
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started")
+
+    monkeypatch.setattr(track, "map_jobs", no_work)
+    with pytest.raises(TypeError, match="speed"):
+        pipeline.evaluate_scenarios(["random"], [0], overrides={"speed": 1.0})
+    with pytest.raises(TypeError, match="speed"):
+        pipeline.evaluate_known_joints(["random"], [0], 1.0, overrides={"speed": 1.0})

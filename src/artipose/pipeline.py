@@ -641,6 +641,7 @@ def evaluate_scenarios(
     from .track import map_jobs
 
     o = dict(overrides or {})
+    HandRefineConfig(**o)  # an unknown field fails here (TypeError), before any work
     work = [(n, s, beam, o) for n in scenarios for s in seeds]
     return map_jobs(_evaluate_one, work, jobs, progress)
 
@@ -702,6 +703,7 @@ def evaluate_known_joints(
     if joints not in KNOWN_JOINTS:
         raise ValueError(f"joints must be one of {', '.join(KNOWN_JOINTS)}, not {joints!r}")
     o = dict(overrides or {})
+    HandRefineConfig(**o)  # an unknown field fails here (TypeError), before any work
     work = [(n, s, float(noise), joints, o) for n in scenarios for s in seeds]
     return map_jobs(_known_joints_one, work, jobs, progress)
 
