@@ -1283,6 +1283,25 @@ class RoughTracker:
         self._history.append(hyps)
         return self._record(res)
 
+    def resume(
+        self,
+        shape: HandShape,
+        hypotheses: Sequence[Hypothesis],
+        wrist: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Go on from a beam found elsewhere instead of the open palm of sec. 2.4: the
+        hand ``shape`` and the ``hypotheses`` of the frame before the next :meth:`step`
+        (their parents dropped; the next frame's predictions start from them, with no
+        velocity yet), ``wrist`` (2,) the image point of that frame's observed wrist.
+        Used to run the tracker backwards from a forward track's last beam
+        (:mod:`artipose.twoway`). Records no frame."""
+        if not hypotheses:
+            raise ValueError("resume needs at least one hypothesis")
+        self.shape = shape
+        self._sigma = _sigmas(shape, self.config)
+        self._history = [tuple(replace(h, parent=None) for h in hypotheses)]
+        self._last_wrist = None if wrist is None else np.asarray(wrist, float)
+
     def _with_polished(self, hyps: tuple[Hypothesis, ...], mask) -> tuple[Hypothesis, ...]:
         """The beam with its best hypothesis' polish (beyond the thesis).
 

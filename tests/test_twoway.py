@@ -1,0 +1,117 @@
+"""The forward-backward pass of stage 1 (artipose.twoway)."""
+
+import contextlib
+import io
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from artipose.handsim import make_hand_sequence, truth_json
+from artipose.polish import disagreement
+from artipose.rough import RoughTracker, Track, TrackConfig
+from artipose.track import LOST_THRESHOLD, _keypoints
+from artipose.twoway import BACKWARD, FORWARD, BackwardPass, backward_pass, two_way_path
+
+FRAMES = 6
+
+
+@pytest.fixture(scope="module")
+def tracked():
+    seq = make_hand_sequence("finger-bend", 0, frames=FRAMES)
+    tracker = RoughTracker(TrackConfig(beam=3))
+    for mask in seq.masks:
+        tracker.step(mask)
+    return seq, tracker.result()
+
+
+def _rel_errors(shape, poses, truth):
+    palm = truth["palm_length"]
+    return np.array(
+        [
+            np.linalg.norm(_keypoints(shape, p) - np.asarray(f["keypoints_2d"]), axis=1).mean()
+            / palm
+            for p, f in zip(poses, truth["frames"], strict=True)
+        ]
+    )
+
+
+def test_the_backward_pass_tracks_from_the_last_beam_to_the_first_frame(tracked):
+    seq, forward = tracked
+    back = backward_pass(seq.masks, forward, TrackConfig(beam=3))
+    assert back.start == FRAMES - 1 and len(back.track.frames) == FRAMES
+    assert back.track.shape == forward.shape  # the forward hand, not a new initialisation
+    assert all(fr.status == "ok" for fr in back.track.frames)
+    poses = [back.pose(k) for k in range(FRAMES)]
+    assert all(p is not None for p in poses) and back.pose(FRAMES) is None
+    # the backward path follows the hand down to the open palm of frame 0
+    rel = _rel_errors(forward.shape, poses, truth_json(seq))
+    assert (rel < LOST_THRESHOLD).all()
+
+
+def test_two_way_path_keeps_the_pass_that_fits_the_silhouette(tracked):
+    seq, forward = tracked
+    good = np.stack([forward.path_pose(k) for k in range(FRAMES)])
+    spoiled = good.copy()
+    spoiled[[2, 3], 0] += 25.0  # the wrist 25 px off in two frames of the "forward" pass
+    spoiled[4, 3] += 0.6  # the palm turned about the arm axis in another
+    fwd = replace(forward, path_poses=spoiled)
+    rev = Track(forward.frames[::-1], forward.shape, forward.best[::-1], good[::-1].copy())
+    both = two_way_path(fwd, BackwardPass(rev, FRAMES - 1), seq.masks, window=1)
+    assert list(both.source) == [FORWARD, FORWARD, BACKWARD, BACKWARD, BACKWARD, FORWARD]
+    assert both.poses == pytest.approx(np.where(both.source[:, None] == BACKWARD, good, spoiled))
+    # the disagreements it compared are the silhouette's
+    d = disagreement(forward.shape, np.stack([spoiled[2], good[2]]), seq.masks[2], spoiled[2])
+    assert both.disagreement[2] == pytest.approx(d)
+    assert both.disagreement[0, 0] == both.disagreement[0, 1]  # one pose: a tie, forward
+
+
+def test_bad_starts_are_refused(tracked):
+    seq, forward = tracked
+    with pytest.raises(ValueError, match="never initialised"):
+        backward_pass(seq.masks, Track((), None, ()))
+    empty = Track(tuple(replace(fr, hypotheses=()) for fr in forward.frames), forward.shape, ())
+    with pytest.raises(ValueError, match="no frame with hypotheses"):
+        backward_pass(seq.masks, empty)
+    with pytest.raises(ValueError, match="at least one hypothesis"):
+        RoughTracker().resume(forward.shape, ())
+
+
+def test_the_command_prints_and_writes_the_three_paths(tmp_path):
+    from artipose.twoway import main
+
+    out = tmp_path / "two.json"
+    with contextlib.redirect_stdout(io.StringIO()) as text:
+        assert main(["--scenarios", "sudden-occlusion", "--seeds", "0", "--json", str(out)]) == 0
+    assert "total sudden-occlusion" in text.getvalue()
+    (row,) = json.loads(out.read_text())
+    assert row["scenario"] == "sudden-occlusion" and row["seed"] == 0
+    for p in ("forward", "backward", "two_way"):
+        assert set(row[p]) == {"mean_keypoint_error_rel", "lost_frames", "lost_frame_indices"}
+    assert 0.0 <= row["backward_share"] <= 1.0
+    for bad, says in ((["--set", "speed=1"], "speed"), (["--window", "2"], "odd")):
+        with contextlib.redirect_stderr(io.StringIO()) as err, pytest.raises(SystemExit) as exc:
+            main(bad)
+        assert exc.value.code == 2 and says in err.getvalue()
+
+
+def test_the_window_outvotes_one_frame_that_favours_the_other_pass(tracked):
+    """With a window of 3 frames, one frame where the backward pose fits a little better
+    between frames where it fits far worse keeps the forward pass; alone it does not."""
+    seq, forward = tracked
+    good = np.stack([forward.path_pose(k) for k in range(FRAMES)])
+    worse = good.copy()
+    worse[:, 0] += 20.0  # the backward pass 20 px off ...
+    worse[3] = good[3]  # ... except at frame 3, where it is the forward pose itself
+    fwd_poses = good.copy()
+    fwd_poses[3, 0] += 3.0  # and there the forward pose is 3 px off
+    fwd = replace(forward, path_poses=fwd_poses)
+    rev = Track(forward.frames[::-1], forward.shape, forward.best[::-1], worse[::-1].copy())
+    back = BackwardPass(rev, FRAMES - 1)
+    alone = two_way_path(fwd, back, seq.masks, window=1)
+    assert alone.disagreement[3, 1] < alone.disagreement[3, 0]
+    assert list(alone.source) == [FORWARD] * 3 + [BACKWARD] + [FORWARD] * 2
+    assert list(two_way_path(fwd, back, seq.masks, window=3).source) == [FORWARD] * FRAMES
+    with pytest.raises(ValueError, match="odd"):
+        two_way_path(fwd, back, seq.masks, window=2)
