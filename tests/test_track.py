@@ -124,6 +124,23 @@ def test_no_polish_reports_the_poses_the_search_found(main_run, small_dir, tmp_p
     assert all("d_polished" not in h["scores"] for f in plain["frames"] for h in f["hypotheses"])
 
 
+def test_no_path_smoothing_reports_the_path_hypotheses_own_poses(main_run, small_dir, tmp_path):
+    _, _, out = main_run
+    assert poses(out)["path_smoothing"] > 0
+    code, _, _ = track(str(small_dir), "--out", str(tmp_path / "raw"), "--no-path-smoothing")
+    assert code == 0
+    raw = poses(tmp_path / "raw")
+    assert raw["path_smoothing"] == 0
+    for f, sp in zip(raw["frames"], raw["smoothed_path"], strict=True):
+        assert sp["pose"] == f["hypotheses"][f["best"]]["pose"]
+    # the defaults' path differs from its own hypotheses somewhere in the sequence
+    smoothed = poses(out)
+    assert any(
+        sp["pose"] != f["hypotheses"][f["best"]]["pose"]
+        for f, sp in zip(smoothed["frames"], smoothed["smoothed_path"], strict=True)
+    )
+
+
 def test_poses_json_is_consistent(main_run, seq):
     _, _, out = main_run
     data = poses(out)

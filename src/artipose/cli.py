@@ -11,16 +11,18 @@ Subcommands
 ``artipose simulate SCENARIO --out DIR [--seed N] [--frames T]`` / ``artipose simulate --list``
     A synthetic hand sequence with ground truth (thesis sec. 2.8): noisy silhouettes
     ``0000.png, 0001.png, ...`` and ``truth.json`` into DIR.
-``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask] [--no-polish]``
+``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask] [--no-polish] ...``
     Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
     beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
     ``beam_tree.png`` and, when ``truth.json`` is beside INPUT, ``metrics.json``,
-    ``metrics.csv``, ``errors.png`` and ``report.html`` into DIR.
+    ``metrics.csv``, ``errors.png`` and ``report.html`` into DIR. ``--no-path-smoothing``:
+    the path's hypotheses' own poses, not averaged over neighbouring frames.
 ``artipose run [INPUT] --out DIR [--beam B] [--hand H] [--mask] [--no-polish] [--constraints F]``
     The combined system: stage 1, then each finger's phalanx lengths and flexion angles
     bounded from what the track sees (stage 2). Stage 1's outputs in ``DIR/stage1``;
     ``refined.json``, ``keypoints.json``, ``keypoints.csv``, ``lengths.png``, ``angles.png``,
     ``report.html`` and (with truth) ``metrics.json`` in DIR. No INPUT: the bundled sequence.
+    Stage 1's options as for ``track``, ``--no-path-smoothing`` too.
 ``artipose lift KEYPOINTS --skeleton hand|body --out DIR``
     Stage 2 alone on 2-D keypoints of another detector (MediaPipe, COCO, COCO-WholeBody
     JSON): bone lengths, joint angles and depth-flip hypotheses with guaranteed bounds.
@@ -648,14 +650,21 @@ def _lift(args: argparse.Namespace) -> int:
 
 
 def _track_config(args: argparse.Namespace):
-    """Stage 1's settings from ``--no-polish`` (the rest are the defaults)."""
+    """Stage 1's settings from ``--no-polish`` and ``--no-path-smoothing`` (the rest are
+    the defaults)."""
     from .rough import TrackConfig
 
-    return TrackConfig(polish=None, search_polish=None) if args.no_polish else TrackConfig()
+    changes: dict[str, Any] = {}
+    if args.no_polish:
+        changes.update(polish=None, search_polish=None)
+    if args.no_path_smoothing:
+        changes.update(path_smoothing=0.0)
+    return TrackConfig(**changes)
 
 
 def _tracking_options(parser: argparse.ArgumentParser) -> None:
-    """``--out``, ``--beam``, ``--hand``, ``--mask`` and ``--no-polish``: stage 1's options."""
+    """``--out``, ``--beam``, ``--hand``, ``--mask``, ``--no-polish`` and
+    ``--no-path-smoothing``: stage 1's options."""
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument(
         "--beam",
@@ -677,6 +686,12 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="track and report stage 1's poses as its search finds them, without the "
         "pixel polish (in the beam or in the output)",
+    )
+    parser.add_argument(
+        "--no-path-smoothing",
+        action="store_true",
+        help="report the smoothed best path's hypotheses' own poses, not averaged with "
+        "their neighbouring frames' (TrackConfig.path_smoothing)",
     )
 
 
