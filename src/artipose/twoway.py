@@ -63,6 +63,7 @@ class TwoWayPath:
     disagreement: NDArray[np.float64]
 
     def pose(self, k: int) -> NDArray[np.float64] | None:
+        """(25,) the chosen pose at frame ``k`` (None where neither pass has one)."""
         return None if self.source[k] == NONE else self.poses[k]
 
 
