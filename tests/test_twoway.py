@@ -115,3 +115,69 @@ def test_the_window_outvotes_one_frame_that_favours_the_other_pass(tracked):
     assert list(two_way_path(fwd, back, seq.masks, window=3).source) == [FORWARD] * FRAMES
     with pytest.raises(ValueError, match="odd"):
         two_way_path(fwd, back, seq.masks, window=2)
+
+
+def test_track_two_way_writes_the_chosen_passes_and_stage_two_follows_them(small_two_way):
+    """``artipose track --two-way``: every path entry names its pass, a backward frame
+    has no forward index, and stage 2 reads each frame from the pass it came from."""
+    out, track, seq = small_two_way
+    data = json.loads((out / "poses.json").read_text())
+    assert data["two_way"] is True
+    passes = [sp["pass"] for sp in data["smoothed_path"]]
+    assert set(passes) <= {"forward", "backward"} and len(passes) == len(seq.masks)
+    for k, sp in enumerate(data["smoothed_path"]):
+        assert (sp["hypothesis"] is None) == (sp["pass"] == "backward")
+        assert sp["pose"] == pytest.approx(track.path_pose(k))
+        h = track.path_hypothesis(k)
+        fr = track.path_frame(k)
+        if sp["pass"] == "backward":
+            j = track.reverse_start - k
+            assert fr is track.reverse.frames[j]
+            assert h is track.reverse.path_hypothesis(j)
+        else:
+            assert fr is track.frames[k] and h is fr.hypotheses[track.best[k]]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["seconds_per_frame"] > np.mean([fr.seconds for fr in track.frames])
+    from artipose.handrefine import refine_hand
+
+    ref = refine_hand(track)
+    for f in ref.fingers:
+        assert len(f.regions) == len(seq.masks)
+
+
+@pytest.fixture(scope="module")
+def small_two_way(tmp_path_factory):
+    from artipose.handsim import write_sequence
+    from artipose.track import run_track
+
+    seq = make_hand_sequence("wrist-rotation", 0, frames=8)
+    src = tmp_path_factory.mktemp("sim")
+    write_sequence(seq, src, progress=False)
+    out = tmp_path_factory.mktemp("two") / "out"
+    report = run_track(src, out, beam=3, progress=False, two_way=True)
+    assert report.summary["two_way"] is True
+    return out, report.track, seq
+
+
+def test_path_frame_and_hypothesis_follow_path_source(small_two_way):
+    _, track, seq = small_two_way
+    T = len(seq.masks)
+    every = replace(track, path_source=np.ones(T, np.int64))  # all from the backward pass
+    none = replace(track, path_source=np.zeros(T, np.int64))
+    for k in range(T):
+        j = track.reverse_start - k
+        assert every.path_frame(k) is track.reverse.frames[j]
+        assert every.path_hypothesis(k) is track.reverse.path_hypothesis(j)
+        assert none.path_frame(k) is track.frames[k]
+        assert none.path_hypothesis(k) is track.frames[k].hypotheses[track.best[k]]
+
+
+def test_the_track_command_takes_two_way(small_two_way, tmp_path):
+    from artipose.cli import main
+
+    out, _, _ = small_two_way
+    src = json.loads((out / "poses.json").read_text())["input"]
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        code = main(["track", src, "--out", str(tmp_path / "cli"), "--beam", "2", "--two-way"])
+    assert code == 0
+    assert json.loads((tmp_path / "cli" / "poses.json").read_text())["two_way"] is True

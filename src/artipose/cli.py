@@ -16,13 +16,14 @@ Subcommands
     beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
     ``beam_tree.png`` and, when ``truth.json`` is beside INPUT, ``metrics.json``,
     ``metrics.csv``, ``errors.png`` and ``report.html`` into DIR. ``--no-path-smoothing``:
-    the path's hypotheses' own poses, not averaged over neighbouring frames.
+    the path's hypotheses' own poses, not averaged over neighbouring frames; ``--two-way``:
+    also track backwards from the last frame and take each frame from the better pass.
 ``artipose run [INPUT] --out DIR [--beam B] [--hand H] [--mask] [--no-polish] [--constraints F]``
     The combined system: stage 1, then each finger's phalanx lengths and flexion angles
     bounded from what the track sees (stage 2). Stage 1's outputs in ``DIR/stage1``;
     ``refined.json``, ``keypoints.json``, ``keypoints.csv``, ``lengths.png``, ``angles.png``,
     ``report.html`` and (with truth) ``metrics.json`` in DIR. No INPUT: the bundled sequence.
-    Stage 1's options as for ``track``, ``--no-path-smoothing`` too.
+    Stage 1's options as for ``track``, ``--no-path-smoothing`` and ``--two-way`` too.
 ``artipose lift KEYPOINTS --skeleton hand|body --out DIR``
     Stage 2 alone on 2-D keypoints of another detector (MediaPipe, COCO, COCO-WholeBody
     JSON): bone lengths, joint angles and depth-flip hypotheses with guaranteed bounds.
@@ -501,6 +502,7 @@ def _track(args: argparse.Namespace) -> int:
         as_mask=args.mask,
         progress=True,
         config=_track_config(args),
+        two_way=args.two_way,
     )
     elapsed = time.perf_counter() - t0
     s = report.summary
@@ -535,6 +537,7 @@ def _run(args: argparse.Namespace) -> int:
         constraints=args.constraints,
         progress=True,
         track_config=_track_config(args),
+        two_way=args.two_way,
     )
     elapsed = time.perf_counter() - t0
     s = report.summary
@@ -686,6 +689,13 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="track and report stage 1's poses as its search finds them, without the "
         "pixel polish (in the beam or in the output)",
+    )
+    parser.add_argument(
+        "--two-way",
+        action="store_true",
+        help="also track the frames backwards from the last one and take each frame's "
+        "pose from the pass that fits the silhouettes around it better (offline; about "
+        "twice the time)",
     )
     parser.add_argument(
         "--no-path-smoothing",

@@ -340,8 +340,9 @@ def _on_path(track: Track, k: int):
 
 
 def _chosen(track: Track, k: int):
-    """:func:`_on_path` where the frame was tracked (not coasted or lost)."""
-    ok = track.frames[k].status in ("ok", "initialised")
+    """:func:`_on_path` where the frame was tracked (not coasted or lost) by the pass the
+    path takes it from (:meth:`artipose.rough.Track.path_frame`)."""
+    ok = track.path_frame(k).status in ("ok", "initialised")
     return _on_path(track, k) if ok else None
 
 
@@ -382,7 +383,7 @@ def refine_hand(
         hyp = _chosen(track, k)
         obs = None
         if hyp is not None:
-            obs = finger_observations(shape, hyp.pose, track.frames[k], hyp.assignment, config)
+            obs = finger_observations(shape, hyp.pose, track.path_frame(k), hyp.assignment, config)
         for f in range(5):
             problem = problems[f]
             o = None if obs is None else obs[f]

@@ -483,8 +483,12 @@ def run_pipeline(
     config: HandRefineConfig | None = None,
     progress: bool = True,
     track_config: TrackConfig | None = None,
+    two_way: bool = False,
 ) -> PipelineReport:
     """Stage 1 then stage 2 on INPUT (None: :func:`default_sequence`); results in DIR.
+
+    ``two_way``: stage 1 forwards and backwards (:func:`artipose.track.run_track`); stage
+    2 then takes each frame's observations from the pass the path takes it from.
 
     ``constraints``: a hand constraints file (default: the packaged one, see
     :func:`artipose.skeletons.finger_rules`); ``track_config``: stage 1's settings (its
@@ -512,6 +516,7 @@ def run_pipeline(
         as_mask=as_mask,
         progress=progress,
         config=track_config,
+        two_way=two_way,
     )
     t1 = time.perf_counter()
     track = stage1.track
@@ -613,12 +618,16 @@ def parse_refine_overrides(items: Sequence[str]) -> dict[str, float]:
     return out
 
 
-def _evaluate_one(job: tuple[str, int, int, Mapping[str, float]]) -> dict[str, Any]:
+def _evaluate_one(job: tuple[str, int, int, Mapping[str, float], bool]) -> dict[str, Any]:
     from .handsim import truth_json
     from .track import simulate_and_track
 
-    name, seed, beam, overrides = job
+    name, seed, beam, overrides, two_way = job
     seq, track = simulate_and_track(name, seed, beam)
+    if two_way:
+        from .twoway import two_way_track
+
+        track = two_way_track(track, seq.masks, TrackConfig(beam=beam))
     t0 = time.perf_counter()
     ref = refine_hand(track, _load_rules(None), HandRefineConfig(**overrides))
     seconds = (time.perf_counter() - t0) / max(1, len(seq.masks))
@@ -634,15 +643,17 @@ def evaluate_scenarios(
     jobs: int = 1,
     progress: bool = True,
     overrides: Mapping[str, float] | None = None,
+    two_way: bool = False,
 ) -> list[dict[str, Any]]:
     """The run's ``metrics.json`` on every simulated (scenario, seed), simulated in
     memory; ``jobs`` worker processes; ``overrides``: :class:`HandRefineConfig` fields
-    (:func:`parse_refine_overrides`)."""
+    (:func:`parse_refine_overrides`); ``two_way``: stage 1 forwards and backwards
+    (:func:`artipose.twoway.two_way_track`)."""
     from .track import map_jobs
 
     o = dict(overrides or {})
     HandRefineConfig(**o)  # an unknown field fails here (TypeError), before any work
-    work = [(n, s, beam, o) for n in scenarios for s in seeds]
+    work = [(n, s, beam, o, two_way) for n in scenarios for s in seeds]
     return map_jobs(_evaluate_one, work, jobs, progress)
 
 
@@ -787,6 +798,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="NAME=VALUE",
         help=f"change a stage-2 setting (HandRefineConfig): one of {', '.join(REFINE_FIELDS)}",
     )
+    parser.add_argument(
+        "--two-way",
+        action="store_true",
+        help="stage 1 forwards and then backwards, each frame from the better pass",
+    )
     args = parser.parse_args(argv)
     try:
         args.overrides = parse_refine_overrides(args.set)
@@ -798,7 +814,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--known-joints must be positive, not {bad[0]:g}")
         return _main_known_joints(args)
     rows = evaluate_scenarios(
-        args.scenarios, args.seeds, args.beam, args.jobs, overrides=args.overrides
+        args.scenarios,
+        args.seeds,
+        args.beam,
+        args.jobs,
+        overrides=args.overrides,
+        two_way=args.two_way,
     )
     print(
         f"{'scenario':17s} {'seed':>4s} {'contained':>9s} {'width':>6s} {'init':>6s} "

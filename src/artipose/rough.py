@@ -245,15 +245,41 @@ class Track:
 
     ``path_poses`` (T, 25): the path's poses averaged over neighbouring frames
     (:func:`smooth_path`, :attr:`TrackConfig.path_smoothing`), NaN rows where the path has
-    none; None: the on-path hypotheses' own poses. :meth:`path_pose` reads either."""
+    none; None: the on-path hypotheses' own poses. :meth:`path_pose` reads either.
+
+    Run forwards and then backwards (:func:`artipose.twoway.two_way_track`): ``reverse``
+    is the backward pass (its frame ``j`` is frame ``reverse_start - j``) and
+    ``path_source`` (T,) says which pass each frame of the path comes from (0 forward,
+    1 backward, -1 none); :meth:`path_frame` and :meth:`path_hypothesis` then read that
+    pass. ``frames`` and ``best`` stay the forward pass'."""
 
     frames: tuple[FrameResult, ...]
     shape: HandShape | None
     best: tuple[int, ...]
     path_poses: NDArray[np.float64] | None = field(default=None, repr=False)
+    reverse: Track | None = field(default=None, repr=False)
+    reverse_start: int = -1
+    path_source: NDArray[np.int64] | None = field(default=None, repr=False)
+
+    def _from_reverse(self, k: int) -> bool:
+        return (
+            self.reverse is not None
+            and self.path_source is not None
+            and int(self.path_source[k]) == 1
+            and 0 <= self.reverse_start - k < len(self.reverse.frames)
+        )
+
+    def path_frame(self, k: int) -> FrameResult:
+        """Frame ``k`` as seen by the pass the path takes it from (its features, status
+        and beam)."""
+        if self._from_reverse(k):
+            return self.reverse.frames[self.reverse_start - k]
+        return self.frames[k]
 
     def path_hypothesis(self, k: int) -> Hypothesis | None:
         """The hypothesis of frame ``k`` on the smoothed best path (None without one)."""
+        if self._from_reverse(k):
+            return self.reverse.path_hypothesis(self.reverse_start - k)
         fr = self.frames[k]
         j = self.best[k] if k < len(self.best) else -1
         return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None

@@ -106,8 +106,9 @@ class TrackReport:
     """The result of :func:`run_track`: the output folder, the number of frames, the
     files written (names in DIR, in the order written), the metrics (None without
     ``truth.json``) and a short summary (``frames``, ``statuses`` counts,
-    ``seconds_per_frame``, ``candidates_per_frame``, ``hypotheses_per_frame``, ``input``,
-    ``beam``, ``side``, ``truth``), and the track itself with the frames' read
+    ``seconds_per_frame`` (both passes' with ``two_way``), ``candidates_per_frame``,
+    ``hypotheses_per_frame``, ``input``, ``beam``, ``side``, ``truth``, ``two_way``), and
+    the track itself with the frames' read
     information (for stage 2, :mod:`artipose.pipeline`)."""
 
     out_dir: Path
@@ -170,6 +171,18 @@ def _best_pose(track: Track, k: int, which: str) -> NDArray[np.float64] | None:
         return track.path_pose(k)
     h = _best_hypothesis(track, k, which)
     return None if h is None else h.pose
+
+
+def _frame_seconds(track: Track) -> list[float]:
+    """Each frame's tracker seconds, the backward pass' for the same frame added when the
+    track ran both ways (:mod:`artipose.twoway`)."""
+    secs = [fr.seconds for fr in track.frames]
+    if track.reverse is not None:
+        for j, fr in enumerate(track.reverse.frames):
+            k = track.reverse_start - j
+            if 0 <= k < len(secs):
+                secs[k] += fr.seconds
+    return secs
 
 
 def _rotation_angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -245,7 +258,8 @@ def evaluate_track(
       and ``estimated_frames``.
 
     Means are None when no frame has an estimate. Top level: ``seconds_per_frame`` and
-    ``candidates_per_frame`` (means of the tracker's own per-frame numbers), the truth's
+    ``candidates_per_frame`` (means of the tracker's own per-frame numbers; the seconds of
+    both passes of a two-way track), the truth's
     ``scenario`` and ``seed``, ``beam`` (as given: a Track does not record it),
     ``palm_length`` (true, px), ``lost_threshold_rel``, and ``frames`` of the track; and
     ``rotation_directions`` (:func:`rotation_directions`) where the truth gives a rotation
@@ -253,7 +267,7 @@ def evaluate_track(
     """
     palm_length = float(truth["palm_length"])
     directions = rotation_directions(track, truth)
-    secs = [fr.seconds for fr in track.frames]
+    secs = _frame_seconds(track)
     cands = [fr.candidates for fr in track.frames]
     return {
         "scenario": truth.get("scenario"),
@@ -394,7 +408,9 @@ def poses_json(
     path's hypothesis at frame k and the path's pose there (``pose``, ``palm``,
     ``angles_deg``, ``keypoints``; :meth:`artipose.rough.Track.path_pose`: the on-path
     hypothesis' pose averaged with its neighbours', ``path_smoothing`` the neighbours'
-    weight), all None where the path has no pose.
+    weight), all None where the path has no pose; ``pass``: ``'forward'``, or
+    ``'backward'`` where a two-way track (``two_way``) takes the frame from the backward
+    pass, whose beams are not written (``hypothesis`` is then None).
     """
     shape = track.shape
     info = list(frames_info or [])
@@ -436,12 +452,15 @@ def poses_json(
                 "best": best,
             }
         )
-        pose = track.path_pose(k) if best >= 0 else None
+        backward = track.path_source is not None and int(track.path_source[k]) == 1
+        pose = track.path_pose(k) if best >= 0 or backward else None
         if pose is not None:
             smoothed.append(
                 {
                     "index": k,
-                    "hypothesis": best,
+                    # the backward pass' beams are not written: no index for its frames
+                    "hypothesis": None if backward else best,
+                    "pass": "backward" if backward else "forward",
                     "pose": pose,
                     "palm": _palm(pose),
                     "angles_deg": _angles_deg(pose),
@@ -453,6 +472,7 @@ def poses_json(
                 {
                     "index": k,
                     "hypothesis": None,
+                    "pass": None,
                     "pose": None,
                     "palm": None,
                     "angles_deg": None,
@@ -472,6 +492,9 @@ def poses_json(
         # the smoothed path's poses: each averaged with its neighbouring frames' poses at
         # this weight (TrackConfig.path_smoothing; 0: the on-path hypotheses' own poses)
         "path_smoothing": config.path_smoothing,
+        # the path taken per frame from the forward or the backward pass (artipose.twoway);
+        # "frames" and their "best" are the forward pass'
+        "two_way": track.reverse is not None,
         "units": {
             "pose": "wrist px, angles radians",
             "palm": "wrist px, phi psi chi degrees",
@@ -487,6 +510,27 @@ def poses_json(
 
 
 # ----------------------------------------------------------------------------- figures
+
+
+class _PackedMasks:
+    """The silhouettes of a sequence kept bit-packed: ``append(mask or None)``, and
+    ``[k]`` unpacks frame k (None where the frame had no mask)."""
+
+    def __init__(self) -> None:
+        self._items: list[tuple[NDArray[np.uint8], tuple[int, int]] | None] = []
+
+    def append(self, mask: NDArray[np.bool_] | None) -> None:
+        self._items.append(None if mask is None else (np.packbits(mask), mask.shape))
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, k: int) -> NDArray[np.bool_] | None:
+        item = self._items[k]
+        if item is None:
+            return None
+        bits, shape = item
+        return np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
 
 
 def _fit_image(image: NDArray | None, size: tuple[int, int]) -> NDArray[np.uint8]:
@@ -651,11 +695,16 @@ def run_track(
     as_mask: bool = False,
     progress: bool = True,
     config: TrackConfig | None = None,
+    two_way: bool = False,
 ) -> TrackReport:
     """Track the hand of INPUT and write the results into ``out_dir`` (module notes).
 
     ``beam``, ``side``: hypotheses kept per frame and the hand; ``config`` gives every other
     tracker setting (its ``beam`` and ``side`` are replaced by these arguments).
+    ``two_way``: also track the frames backwards from the last beam and take each frame's
+    path pose from the pass that fits the silhouettes around it better
+    (:func:`artipose.twoway.two_way_track`; about twice the time, the silhouettes kept
+    packed in memory).
     ``as_mask``: the images are masks already (nonzero = hand), otherwise Otsu
     segmentation (:func:`artipose.frames.segment`). ``progress``: tqdm bars on stderr.
 
@@ -676,6 +725,7 @@ def run_track(
 
     tracker = RoughTracker(cfg)
     info: list[FrameInfo] = []
+    kept = _PackedMasks()
     size: tuple[int, int] | None = None
     bar = _bar(total, "track", progress)
     try:
@@ -685,6 +735,8 @@ def run_track(
                 fsize = (int(frame.image.shape[1]), int(frame.image.shape[0]))
                 size = size or fsize
             info.append(FrameInfo(frame.index, frame.name, fsize, frame.error))
+            if two_way:
+                kept.append(frame.mask)
             if frame.mask is None:
                 res = tracker.step(None, frame.error or "unreadable")
             else:
@@ -696,6 +748,12 @@ def run_track(
     if not info:
         raise InputError(f"{os.fspath(input_path)}: no frames")
     track = tracker.result()
+    if two_way:
+        from .twoway import two_way_track
+
+        if progress:
+            print("tracking backwards from the last frame ...", file=sys.stderr)
+        track = two_way_track(track, kept, cfg)
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -766,8 +824,9 @@ def run_track(
         "side": cfg.side,
         "frames": len(track.frames),
         "statuses": statuses,
-        "seconds_per_frame": float(np.mean([fr.seconds for fr in track.frames])),
+        "seconds_per_frame": float(np.mean(_frame_seconds(track))),
         "candidates_per_frame": float(np.mean([fr.candidates for fr in track.frames])),
+        "two_way": track.reverse is not None,
         "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
         "truth": None if tpath is None else os.fspath(tpath),
     }

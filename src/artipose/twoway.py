@@ -1,6 +1,6 @@
 """Stage 1 run forwards and then backwards, each frame's pose taken from the pass that
-fits the silhouettes around it better (beyond the thesis; a measurement, not yet the
-tracker's output).
+fits the silhouettes around it better (beyond the thesis; ``--two-way`` of ``artipose
+track`` and ``artipose run``, not the default: it takes a second tracking run).
 
 The tracker (:class:`artipose.rough.RoughTracker`) only looks back: once its palm has
 drifted through a stretch of ambiguous silhouettes it may need many frames to find the
@@ -9,8 +9,11 @@ stretch is entered from the side where the track is good. :func:`backward_pass` 
 second tracker at the forward track's last beam (its hand shape, no velocity) and steps
 through the frames in reverse; :func:`two_way_path` keeps, per frame, the smoothed path
 pose of the pass with the lower pixel disagreement (:func:`artipose.polish.disagreement`)
-with the silhouettes of the :data:`WINDOW` frames around it. It costs a second tracking
-run.
+with the silhouettes of the :data:`WINDOW` frames around it; :func:`two_way_track` puts
+both into a :class:`artipose.rough.Track` (``reverse``, ``path_source``, ``path_poses``),
+whose :meth:`~artipose.rough.Track.path_frame` and
+:meth:`~artipose.rough.Track.path_hypothesis` then read the pass each frame came from, so
+that stage 2 takes a frame's features and feature assignment from one pass.
 
 ``python -m artipose.twoway --seeds 0 1 2 --jobs 2`` prints, per simulated scenario and
 seed, the lost frames and keypoint error of the forward path, the backward path and the
@@ -21,7 +24,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -30,7 +33,14 @@ from numpy.typing import NDArray
 from .polish import disagreement
 from .rough import RoughTracker, Track, TrackConfig
 
-__all__ = ["BackwardPass", "TwoWayPath", "backward_pass", "two_way_path", "evaluate_two_way"]
+__all__ = [
+    "BackwardPass",
+    "TwoWayPath",
+    "backward_pass",
+    "two_way_path",
+    "two_way_track",
+    "evaluate_two_way",
+]
 
 FORWARD, BACKWARD, NONE = 0, 1, -1  # TwoWayPath.source
 WINDOW = 5  # frames whose disagreements decide a frame's pass (two_way_path)
@@ -137,6 +147,30 @@ def two_way_path(
         else:
             poses[k], source[k] = pf[k], FORWARD
     return TwoWayPath(poses, source, d)
+
+
+def two_way_track(
+    forward: Track,
+    masks: Sequence[NDArray[np.bool_] | None],
+    config: TrackConfig | None = None,
+    window: int = WINDOW,
+) -> Track:
+    """``forward`` with its path taken from both passes: :func:`backward_pass` from its
+    last beam, then :func:`two_way_path`; the returned :class:`artipose.rough.Track`
+    keeps the forward beams and ``best``, and carries the backward pass (``reverse``),
+    the chosen poses (``path_poses``) and each frame's pass (``path_source``). A forward
+    track with no shape or no beam is returned as it is."""
+    if forward.shape is None or not any(fr.hypotheses for fr in forward.frames):
+        return forward
+    back = backward_pass(masks, forward, config)
+    both = two_way_path(forward, back, masks, window=window)
+    return replace(
+        forward,
+        path_poses=both.poses,
+        reverse=back.track,
+        reverse_start=back.start,
+        path_source=both.source,
+    )
 
 
 # ----------------------------------------------------------------------------- evaluation
