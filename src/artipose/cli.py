@@ -694,8 +694,8 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
         "--two-way",
         action="store_true",
         help="also track the frames backwards from the last one and take each frame's "
-        "pose from the pass that fits the silhouettes around it better (offline; about "
-        "twice the time)",
+        "pose from the pass that fits the silhouettes around it better (offline; two to "
+        "three times the time)",
     )
     parser.add_argument(
         "--no-path-smoothing",

@@ -703,7 +703,7 @@ def run_track(
     tracker setting (its ``beam`` and ``side`` are replaced by these arguments).
     ``two_way``: also track the frames backwards from the last beam and take each frame's
     path pose from the pass that fits the silhouettes around it better
-    (:func:`artipose.twoway.two_way_track`; about twice the time, the silhouettes kept
+    (:func:`artipose.twoway.two_way_track`; two to three times the time, the silhouettes kept
     packed in memory).
     ``as_mask``: the images are masks already (nonzero = hand), otherwise Otsu
     segmentation (:func:`artipose.frames.segment`). ``progress``: tqdm bars on stderr.
