@@ -83,6 +83,7 @@ __all__ = [
     "finger_log_prior",
     "backtrack",
     "smooth_path",
+    "PackedMasks",
     "RoughTracker",
 ]
 
@@ -1213,6 +1214,31 @@ class _FingerPick:
     feature: int  # protrusion index or -1
 
 
+class PackedMasks:
+    """The silhouettes of a sequence kept bit-packed: ``append(mask or None)``, and
+    ``[k]`` unpacks frame k (None where the frame had no mask)."""
+
+    def __init__(self) -> None:
+        self._items: list[tuple[NDArray[np.uint8], tuple[int, int]] | None] = []
+
+    def append(self, mask: NDArray[np.bool_] | None) -> None:
+        self._items.append(None if mask is None else (np.packbits(mask), mask.shape))
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def has(self, k: int) -> bool:
+        """Whether frame ``k`` was kept with a mask."""
+        return 0 <= k < len(self._items) and self._items[k] is not None
+
+    def __getitem__(self, k: int) -> NDArray[np.bool_] | None:
+        item = self._items[k]
+        if item is None:
+            return None
+        bits, shape = item
+        return np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
+
+
 class RoughTracker:
     """The stage-1 driver: call :meth:`step` once per frame; the kept beams and parent
     pointers form the tree that :meth:`result` backtracks."""
@@ -1239,8 +1265,11 @@ class RoughTracker:
         # per frame: reach test and x_p per palm pose, finger search per palm (see _hands)
         self._palm_memo: dict[bytes, tuple[bool, float]] = {}
         self._hand_memo: dict[bytes, tuple[list, set[tuple[int, int]], NDArray[np.int64]]] = {}
-        # per frame its silhouette, bit-packed, for the polish of the output (None: none)
-        self._masks: list[tuple[NDArray[np.uint8], tuple[int, int]] | None] = []
+        # per frame its silhouette, bit-packed, for the polish of the output (None: none);
+        # kept only with TrackConfig.polish
+        self.silhouettes: PackedMasks | None = (
+            PackedMasks() if self.config.polish is not None else None
+        )
         self._polished: dict[
             tuple[int, bytes], tuple[NDArray[np.float64], float, float, float]
         ] = {}
@@ -1250,9 +1279,8 @@ class RoughTracker:
         """Process one frame's silhouette (None with ``error`` for an unreadable frame)."""
         t0 = time.perf_counter()
         index = len(self.frames)
-        if self.config.polish is not None:
-            keep = None if mask is None else (np.packbits(mask, axis=None), mask.shape)
-            self._masks.append(keep)
+        if self.silhouettes is not None:
+            self.silhouettes.append(mask)
         self._steps_memo = {}
         self._palm_memo = {}
         self._hand_memo = {}
@@ -1382,10 +1410,9 @@ class RoughTracker:
 
     def _polish_frame(self, k: int, fr: FrameResult, on_path: int) -> FrameResult:
         """``fr`` with its hypotheses ``on_path`` and 0 polished (see :meth:`result`)."""
-        stored = self._masks[k] if k < len(self._masks) else None
-        if stored is None or not fr.hypotheses:
+        kept = self.silhouettes
+        if kept is None or not kept.has(k) or not fr.hypotheses:
             return fr
-        bits, size = stored
         hyps = list(fr.hypotheses)
         spent = 0.0
         for j in sorted({0, on_path} & set(range(len(hyps)))):
@@ -1395,7 +1422,7 @@ class RoughTracker:
             key = (k, h.pose.tobytes())
             if key not in self._polished:
                 t0 = time.perf_counter()
-                mask = np.unpackbits(bits, count=size[0] * size[1]).reshape(size).astype(bool)
+                mask = kept[k]
                 pose, before, after = polish_pose(self.shape, h.pose, mask, self.config.polish)
                 self._polished[key] = (pose, before, after, time.perf_counter() - t0)
             pose, before, after, seconds = self._polished[key]

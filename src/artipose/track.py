@@ -58,7 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hand import ANGLE_NAMES, KEYPOINT_NAMES, HandShape, palm_rotation
-from .rough import FrameResult, Hypothesis, RoughTracker, Track, TrackConfig
+from .rough import FrameResult, Hypothesis, PackedMasks, RoughTracker, Track, TrackConfig
 
 __all__ = [
     "LOST_THRESHOLD",
@@ -197,16 +197,25 @@ def _rotation_angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float
 def _frame_errors(track: Track, truth: dict[str, Any], which: str) -> list[dict[str, Any]]:
     """Per truth-matched frame: keypoint error px / rel, angle error, palm error (None
     without an estimate)."""
+    n = min(len(track.frames), len(truth["frames"]))
+    poses = [_best_pose(track, k, which) if track.shape is not None else None for k in range(n)]
+    return _pose_rows(track.shape, poses, truth)
+
+
+def _pose_rows(
+    shape: HandShape | None, poses: Sequence[NDArray[np.float64] | None], truth: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """:func:`_frame_errors` of a list of poses on ``shape`` (None: no estimate)."""
     palm_length = float(truth["palm_length"])
     frames = truth["frames"]
     rows = []
-    for k in range(min(len(track.frames), len(frames))):
-        pose = _best_pose(track, k, which) if track.shape is not None else None
+    for k in range(min(len(poses), len(frames))):
+        pose = poses[k]
         row: dict[str, Any] = {"index": k, "px": None, "rel": None, "angle": None, "palm": None}
         if pose is not None:
             true_pose = np.asarray(frames[k]["pose"], float)
             kp_true = np.asarray(frames[k]["keypoints_2d"], float)
-            kp = _keypoints(track.shape, pose)
+            kp = _keypoints(shape, pose)
             px = float(np.linalg.norm(kp - kp_true, axis=1).mean())
             row["px"] = px
             row["rel"] = px / palm_length
@@ -512,27 +521,6 @@ def poses_json(
 # ----------------------------------------------------------------------------- figures
 
 
-class _PackedMasks:
-    """The silhouettes of a sequence kept bit-packed: ``append(mask or None)``, and
-    ``[k]`` unpacks frame k (None where the frame had no mask)."""
-
-    def __init__(self) -> None:
-        self._items: list[tuple[NDArray[np.uint8], tuple[int, int]] | None] = []
-
-    def append(self, mask: NDArray[np.bool_] | None) -> None:
-        self._items.append(None if mask is None else (np.packbits(mask), mask.shape))
-
-    def __len__(self) -> int:
-        return len(self._items)
-
-    def __getitem__(self, k: int) -> NDArray[np.bool_] | None:
-        item = self._items[k]
-        if item is None:
-            return None
-        bits, shape = item
-        return np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
-
-
 def _fit_image(image: NDArray | None, size: tuple[int, int]) -> NDArray[np.uint8]:
     """(H, W) or (H, W, 3) uint8 input cropped / padded with black to ``size`` (w, h);
     black for an unreadable frame."""
@@ -725,7 +713,8 @@ def run_track(
 
     tracker = RoughTracker(cfg)
     info: list[FrameInfo] = []
-    kept = _PackedMasks()
+    # the backward pass reads the silhouettes again: the tracker's own store, or ours
+    kept = tracker.silhouettes if tracker.silhouettes is not None else PackedMasks()
     size: tuple[int, int] | None = None
     bar = _bar(total, "track", progress)
     try:
@@ -735,7 +724,7 @@ def run_track(
                 fsize = (int(frame.image.shape[1]), int(frame.image.shape[0]))
                 size = size or fsize
             info.append(FrameInfo(frame.index, frame.name, fsize, frame.error))
-            if two_way:
+            if two_way and kept is not tracker.silhouettes:
                 kept.append(frame.mask)
             if frame.mask is None:
                 res = tracker.step(None, frame.error or "unreadable")

@@ -149,6 +149,20 @@ def two_way_path(
     return TwoWayPath(poses, source, d)
 
 
+def _passes(
+    forward: Track,
+    masks: Sequence[NDArray[np.bool_] | None],
+    config: TrackConfig | None,
+    window: int,
+) -> tuple[BackwardPass, TwoWayPath] | None:
+    """:func:`backward_pass` and :func:`two_way_path`; None when the forward track has no
+    shape or no beam to start from."""
+    if forward.shape is None or not any(fr.hypotheses for fr in forward.frames):
+        return None
+    back = backward_pass(masks, forward, config)
+    return back, two_way_path(forward, back, masks, window=window)
+
+
 def two_way_track(
     forward: Track,
     masks: Sequence[NDArray[np.bool_] | None],
@@ -160,10 +174,10 @@ def two_way_track(
     keeps the forward beams and ``best``, and carries the backward pass (``reverse``),
     the chosen poses (``path_poses``) and each frame's pass (``path_source``). A forward
     track with no shape or no beam is returned as it is."""
-    if forward.shape is None or not any(fr.hypotheses for fr in forward.frames):
+    passes = _passes(forward, masks, config, window)
+    if passes is None:
         return forward
-    back = backward_pass(masks, forward, config)
-    both = two_way_path(forward, back, masks, window=window)
+    back, both = passes
     return replace(
         forward,
         path_poses=both.poses,
@@ -174,28 +188,18 @@ def two_way_track(
 
 
 # ----------------------------------------------------------------------------- evaluation
-def _rel_errors(shape, poses: Sequence[NDArray[np.float64] | None], truth: dict[str, Any]):
-    """(T,) keypoint error of each pose in true palm lengths (inf where None)."""
-    from .track import _keypoints
-
-    palm = float(truth["palm_length"])
-    rel = np.full(min(len(poses), len(truth["frames"])), np.inf)
-    for k in range(len(rel)):
-        if poses[k] is not None:
-            kp_true = np.asarray(truth["frames"][k]["keypoints_2d"], float)
-            rel[k] = np.linalg.norm(_keypoints(shape, poses[k]) - kp_true, axis=1).mean() / palm
-    return rel
+SUMMARY_KEYS = ("mean_keypoint_error_rel", "lost_frames", "lost_frame_indices")
 
 
-def _summary(rel: NDArray[np.float64]) -> dict[str, Any]:
-    from .track import LOST_THRESHOLD
+def _errors(shape, poses: Sequence[NDArray[np.float64] | None], truth: dict[str, Any]):
+    """The :data:`SUMMARY_KEYS` of stage 1's metrics for a list of poses, and (T,) each
+    pose's keypoint error in true palm lengths (inf where None)."""
+    from .track import _pose_rows, _summarise
 
-    seen = rel[np.isfinite(rel)]
-    return {
-        "mean_keypoint_error_rel": float(seen.mean()) if len(seen) else None,
-        "lost_frames": int((rel > LOST_THRESHOLD).sum()),
-        "lost_frame_indices": [int(k) for k in np.flatnonzero(rel > LOST_THRESHOLD)],
-    }
+    rows = _pose_rows(shape, poses, truth)
+    summary = _summarise(rows, float(truth["palm_length"]))
+    rel = np.array([np.inf if r["rel"] is None else r["rel"] for r in rows])
+    return {key: summary[key] for key in SUMMARY_KEYS}, rel
 
 
 def _listed(values: NDArray[np.float64]) -> list:
@@ -209,29 +213,23 @@ def evaluate_two_way(job: tuple[str, int, int, dict[str, Any], int]) -> dict[str
     the forward path, the backward path and the two-way choice (:func:`two_way_path`
     with ``window``), the share of frames taken from the backward pass, and per frame
     (``per_frame``) both passes' disagreements, both keypoint errors and the choice."""
-    from .handsim import make_hand_sequence, truth_json
+    from .handsim import truth_json
+    from .track import simulate_and_track
 
     name, seed, beam, overrides, window = job
-    seq = make_hand_sequence(name, seed)
-    config = TrackConfig(beam=beam, **overrides)
-    tracker = RoughTracker(config)
-    for mask in seq.masks:
-        tracker.step(mask)
-    forward = tracker.result()
+    seq, forward = simulate_and_track(name, seed, beam, overrides)
     truth = truth_json(seq)
     T = len(forward.frames)
     out: dict[str, Any] = {"scenario": name, "seed": seed, "beam": beam, "frames": T}
-    rel_f = _rel_errors(forward.shape, [forward.path_pose(k) for k in range(T)], truth)
-    out["forward"] = _summary(rel_f)
-    if forward.shape is None or not any(fr.hypotheses for fr in forward.frames):
+    out["forward"], rel_f = _errors(forward.shape, [forward.path_pose(k) for k in range(T)], truth)
+    passes = _passes(forward, seq.masks, TrackConfig(beam=beam, **overrides), window)
+    if passes is None:
         out["backward"] = out["two_way"] = out["forward"]
         out["backward_share"] = 0.0
         return out
-    back = backward_pass(seq.masks, forward, config)
-    both = two_way_path(forward, back, seq.masks, window=window)
-    rel_b = _rel_errors(forward.shape, [back.pose(k) for k in range(T)], truth)
-    out["backward"] = _summary(rel_b)
-    out["two_way"] = _summary(_rel_errors(forward.shape, [both.pose(k) for k in range(T)], truth))
+    back, both = passes
+    out["backward"], rel_b = _errors(forward.shape, [back.pose(k) for k in range(T)], truth)
+    out["two_way"], _ = _errors(forward.shape, [both.pose(k) for k in range(T)], truth)
     out["backward_share"] = float(np.mean(both.source == BACKWARD))
     out["per_frame"] = {
         "disagreement_px2": _listed(both.disagreement),
