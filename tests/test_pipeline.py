@@ -216,6 +216,17 @@ def test_known_joints_refuses_a_non_positive_noise():
     assert exc.value.code == 2 and "--known-joints must be positive" in err.getvalue()
 
 
+@pytest.mark.parametrize("name", ["root_bound", "tip_bound", "line_bound", "orientation_bound"])
+def test_known_joints_refuses_a_setting_it_does_not_read(name):
+    from artipose.pipeline import main as pipeline_main
+
+    with contextlib.redirect_stderr(io.StringIO()) as err, pytest.raises(SystemExit) as exc:
+        pipeline_main(["--known-joints", "1", "--set", f"{name}=0.1"])
+    text = err.getvalue()
+    assert exc.value.code == 2 and f"--set {name} has no effect with --known-joints" in text
+    assert "rotation_change" in text and len(text.strip().splitlines()[-1]) > 0
+
+
 @pytest.mark.parametrize(
     "item, message",
     [

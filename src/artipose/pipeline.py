@@ -598,6 +598,10 @@ REFINE_FIELDS = (
     "root_change",
 )
 
+KNOWN_JOINTS_UNUSED = ("root_bound", "tip_bound", "line_bound", "orientation_bound")
+"""The :data:`REFINE_FIELDS` that ``--known-joints`` does not read: its points are bounded
+by the noise, it observes no lines, and its first region starts at the true plane."""
+
 
 def parse_refine_overrides(items: Sequence[str]) -> dict[str, float]:
     """``NAME=VALUE`` strings to numeric :class:`HandRefineConfig` fields (one of
@@ -812,6 +816,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         bad = [v for v in args.known_joints if not v > 0]
         if bad:
             parser.error(f"--known-joints must be positive, not {bad[0]:g}")
+        unused = [k for k in args.overrides if k in KNOWN_JOINTS_UNUSED]
+        if unused:
+            parser.error(
+                f"--set {unused[0]} has no effect with --known-joints (the joints are "
+                "bounded by the noise and there are no lines or stage-1 plane); settings "
+                "it uses: " + ", ".join(k for k in REFINE_FIELDS if k not in KNOWN_JOINTS_UNUSED)
+            )
         return _main_known_joints(args)
     rows = evaluate_scenarios(
         args.scenarios,
