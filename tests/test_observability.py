@@ -118,3 +118,14 @@ def test_the_command_writes_json_csv_and_png(tmp_path, capsys):
     assert len((out / "observability.csv").read_text().splitlines()) == 4
     assert "mean span / initial width" in capsys.readouterr().out
     assert ob.main(["--out", str(out), "--jobs", "0"]) == 2
+
+
+def test_uniform_radii_have_no_width_step_and_their_truth_is_consistent(short_sequence):
+    shape, masks = ob.uniform_radii_sequence(short_sequence)
+    assert np.allclose(shape.radii, shape.radii[:, :1])
+    assert np.allclose(shape.radii.mean(axis=1), short_sequence.shape.radii.mean(axis=1))
+    assert masks.shape == short_sequence.masks.shape
+    fa = forearm_length(short_sequence.image_size)
+    for k in (0, 5):
+        fr = ob._frame(shape, short_sequence.poses[k], 3, masks[k], fa, 60.0)
+        assert ob.violations(fr.observed, fr.clean, fr.count)[0] == 0

@@ -307,11 +307,29 @@ FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 """The lengths tried, as the true length ``±`` these fractions of the initial half-width."""
 
 
-def _one(job: tuple[str, int, float, tuple[int, ...], tuple[float, ...]]) -> dict[str, Any]:
+def uniform_radii_sequence(seq: Any) -> tuple[HandShape, NDArray[np.bool_]]:
+    """The true hand of the simulated sequence ``seq`` with each finger's three radii set
+    to their mean (no width step at the joints), and its silhouettes (T, H, W) drawn again
+    with fresh boundary noise of the same model."""
+    from dataclasses import replace
+
+    from .handsim import noisy_silhouette, render_sequence
+
+    radii = np.repeat(seq.shape.radii.mean(axis=1, keepdims=True), 3, axis=1)
+    shape = replace(seq.shape, radii=radii)
+    rng = np.random.default_rng([seq.seed, 99])
+    clean = render_sequence(shape, seq.poses, seq.image_size)
+    return shape, np.stack([noisy_silhouette(c, rng) for c in clean])
+
+
+def _one(
+    job: tuple[str, int, float, tuple[int, ...], tuple[float, ...], bool],
+) -> dict[str, Any]:
     from .handsim import forearm_length, make_hand_sequence
 
-    name, seed, spread, fingers, radius_factors = job
+    name, seed, spread, fingers, radius_factors, uniform = job
     seq = make_hand_sequence(name, seed)
+    shape, masks = uniform_radii_sequence(seq) if uniform else (seq.shape, seq.masks)
     model = default_hand(seq.shape.palm_length, seq.shape.side)
     forearm = forearm_length(seq.image_size)
     rows = []
@@ -319,14 +337,12 @@ def _one(job: tuple[str, int, float, tuple[int, ...], tuple[float, ...]]) -> dic
         for j in range(3):
             half = spread * float(model.lengths[f, j])
             lo, hi = model.lengths[f, j] - half, model.lengths[f, j] + half
-            true_r = float(seq.shape.lengths[f, j])
+            true_r = float(shape.lengths[f, j])
             tried = [true_r + s * q * half for q in FRACTIONS for s in (-1.0, 1.0)]
             tried = [x for x in tried if lo - 1e-9 <= x <= hi + 1e-9] + [
                 x for x in (lo, hi) if abs(x - true_r) <= FRACTIONS[-1] * half
             ]  # the prior's own ends, where they are among the offsets' reach
-            res = length_consistency(
-                seq.shape, seq.poses, seq.masks, f, j, tried, forearm, radius_factors
-            )
+            res = length_consistency(shape, seq.poses, masks, f, j, tried, forearm, radius_factors)
             rows.append(
                 {
                     "finger": FINGERS[f],
@@ -342,7 +358,8 @@ def _one(job: tuple[str, int, float, tuple[int, ...], tuple[float, ...]]) -> dic
                 }
             )
     return {"scenario": name, "seed": seed, "length_spread": spread,
-            "radius_factors": list(radius_factors), "phalanges": rows}  # fmt: skip
+            "radius_factors": list(radius_factors), "uniform_radii": uniform,
+            "phalanges": rows}  # fmt: skip
 
 
 def summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -426,6 +443,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="the finger's radii are unknown too: a length counts as consistent at any of "
         "these multiples of the true radii (default 1: the radii known)",
     )
+    ap.add_argument(
+        "--uniform-radii",
+        action="store_true",
+        help="simulate each finger with one radius for its three phalanges (no width step "
+        "at the joints for the silhouette to show), with fresh noise",
+    )
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", required=True, help="folder for the JSON, CSV and PNG")
     args = ap.parse_args(argv)
@@ -440,7 +463,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     spread = HandRefineConfig().length_spread
     fingers = tuple(FINGERS.index(f) for f in args.fingers)
     work = [
-        (s, seed, spread, fingers, radius_factors) for s in args.scenarios for seed in args.seeds
+        (s, seed, spread, fingers, radius_factors, args.uniform_radii)
+        for s in args.scenarios
+        for seed in args.seeds
     ]
     runs = map_jobs(_one, work, args.jobs, progress=True)
     out = Path(args.out)
