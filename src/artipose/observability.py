@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from .constraints import LinearConstraints
 from .hand import FINGERS, HandShape, default_hand, keypoints, pose_limits
 from .render import Window, render_masks
 
@@ -199,9 +200,11 @@ def fit_finger(
 
 @dataclass(frozen=True)
 class LengthConsistency:
-    """One phalanx of one sequence: the lengths tried (px, ascending), whether each was
-    found consistent with every frame, and the first frame that ruled each out (None where
-    none did, or where the hand rules did: ``rules_ok`` False)."""
+    """One phalanx of one sequence: the lengths (px, ascending), whether each was found
+    consistent with every frame, and the first frame that ruled each out (with several
+    radius factors, the latest of their first frames). ``ruled_out_at`` is None where no
+    frame did: a consistent length, one the hand rules ruled out (``rules_ok`` False), or
+    one past the first ruled-out length on its side, which is not tried."""
 
     lengths: NDArray[np.float64]
     consistent: NDArray[np.bool_]
@@ -214,7 +217,8 @@ class LengthConsistency:
         return float(ok.max() - ok.min()) if len(ok) else 0.0
 
 
-def _ratio_rules(finger: int):
+def _ratio_rules(finger: int) -> LinearConstraints:
+    """The packaged ``hand.toml``'s length-ratio rules of ``finger``."""
     from .constraints import parse_rules
     from .skeletons import finger_rules
 
