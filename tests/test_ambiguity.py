@@ -68,6 +68,15 @@ def test_bad_arguments():
         finger_ambiguity(SHAPE, pose, 1, np.random.default_rng(0), samples=1)
 
 
+def test_the_command_refuses_a_file_as_its_folder_before_any_work(tmp_path, capsys):
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(afile)])
+    assert exc.value.code == 2 and "exists and is not a directory" in capsys.readouterr().err
+    assert afile.read_text() == "x"
+
+
 def test_the_command_writes_its_files(tmp_path, capsys):
     out = tmp_path / "amb"
     assert main(["--scenario", "finger-bend", "--seeds", "0", "--samples", "20",

@@ -118,6 +118,11 @@ def test_the_command_writes_json_csv_and_png(tmp_path, capsys):
     assert len((out / "observability.csv").read_text().splitlines()) == 4
     assert "mean span / initial width" in capsys.readouterr().out
     assert ob.main(["--out", str(out), "--jobs", "0"]) == 2
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    assert ob.main(["--out", str(afile), "--fingers", "little"]) == 2  # refused before any work
+    assert "exists and is not a directory" in capsys.readouterr().err
+    assert afile.read_text() == "x"
 
 
 def test_uniform_radii_have_no_width_step_and_their_truth_is_consistent(short_sequence):

@@ -213,6 +213,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.samples < 2 or args.tolerance_px < 0:
         parser.error("--samples must be >= 2 and --tolerance-px >= 0")
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        parser.error(f"--out {out}: exists and is not a directory")
     work = [(args.scenario, s, args.samples, args.tolerance_px) for s in args.seeds]
     runs = map_jobs(_one, work, args.jobs, progress=True)
     summaries = [summarise(r) for r in runs]

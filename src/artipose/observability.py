@@ -464,6 +464,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: --jobs must be >= 1, seeds >= 0 and radius factors > 0", file=sys.stderr)
         return 2
     radius_factors = tuple(sorted(args.radius_factors, key=lambda f: abs(f - 1.0)))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f"error: {out}: exists and is not a directory (--out expects one)", file=sys.stderr)
+        return 2
     spread = HandRefineConfig().length_spread
     fingers = tuple(FINGERS.index(f) for f in args.fingers)
     work = [
@@ -472,7 +476,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         for seed in args.seeds
     ]
     runs = map_jobs(_one, work, args.jobs, progress=True)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summ = summary(runs)
     write_json(out / "observability.json", {"summary": summ, "runs": runs})
