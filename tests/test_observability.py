@@ -117,7 +117,10 @@ def test_the_command_writes_json_csv_and_png(tmp_path, capsys):
     assert (out / "observability.png").stat().st_size > 0
     assert len((out / "observability.csv").read_text().splitlines()) == 4
     assert "mean span / initial width" in capsys.readouterr().out
-    assert ob.main(["--out", str(out), "--jobs", "0"]) == 2
+    for bad in (["--jobs", "0"], ["--seeds", "-1"], ["--radius-factors", "0"]):
+        with pytest.raises(SystemExit) as exc:
+            ob.main(["--out", str(out), *bad])
+        assert exc.value.code == 2
     afile = tmp_path / "a-file"
     afile.write_text("x")
     assert ob.main(["--out", str(afile), "--fingers", "little"]) == 2  # refused before any work

@@ -570,3 +570,27 @@ def test_the_interval_of_a_total_over_seeds_covers_the_true_total():
     assert wide[1] - wide[0] > 5 * (narrow[1] - narrow[0])
     assert total_interval([3] * 12) == (36.0, 36.0)
     assert total_interval([]) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("module", ["track", "twoway", "pipeline", "ambiguity", "observability"])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (["--jobs", "0"], "--jobs: expected a positive integer, got '0'"),
+        (["--seeds", "0", "-1"], "--seeds: expected a non-negative integer, got '-1'"),
+        (["--seeds", "one"], "--seeds: expected a non-negative integer, got 'one'"),
+    ],
+)
+def test_the_evaluation_commands_refuse_bad_seeds_and_jobs_before_any_work(
+    module, bad, message, tmp_path, capsys
+):
+    import importlib
+
+    main = importlib.import_module(f"artipose.{module}").main
+    extra = ["--out", str(tmp_path / "out")] if module in ("ambiguity", "observability") else []
+    with pytest.raises(SystemExit) as exc:
+        main([*extra, *bad])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()[-1]) < 200
+    assert not (tmp_path / "out").exists()

@@ -427,7 +427,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .handrefine import HandRefineConfig
     from .handsim import SCENARIOS
     from .output import atomic_path, write_json
-    from .track import map_jobs
+    from .track import jobs_arg, map_jobs, seed_arg
 
     ap = argparse.ArgumentParser(
         prog="python -m artipose.observability",
@@ -436,7 +436,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "width (a floor under any guaranteed bound's width).",
     )
     ap.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0])
+    ap.add_argument("--seeds", nargs="+", type=seed_arg, default=[0])
     ap.add_argument("--fingers", nargs="+", choices=FINGERS, default=list(FINGERS))
     ap.add_argument(
         "--radius-factors",
@@ -453,16 +453,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="simulate each finger with one radius for its three phalanges (no width step "
         "at the joints for the silhouette to show), with fresh noise",
     )
-    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--jobs", type=jobs_arg, default=1)
     ap.add_argument("--out", required=True, help="folder for the JSON, CSV and PNG")
     args = ap.parse_args(argv)
-    if (
-        args.jobs < 1
-        or any(s < 0 for s in args.seeds)
-        or not all(f > 0 for f in args.radius_factors)
-    ):
-        print("error: --jobs must be >= 1, seeds >= 0 and radius factors > 0", file=sys.stderr)
-        return 2
+    if not all(f > 0 for f in args.radius_factors):
+        ap.error("--radius-factors must be positive")
     radius_factors = tuple(sorted(args.radius_factors, key=lambda f: abs(f - 1.0)))
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -769,6 +769,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import sys
 
     from .handsim import SCENARIOS
+    from .track import jobs_arg, seed_arg
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.pipeline",
@@ -776,9 +777,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "combined system's criteria per run and over all runs.",
     )
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(10)))
+    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=list(range(10)))
     parser.add_argument("--beam", type=int, default=5)
-    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--jobs", type=jobs_arg, default=1)
     parser.add_argument("--json", help="also write the per-run metrics and the summary here")
     parser.add_argument(
         "--known-joints",

@@ -937,6 +937,28 @@ def total_interval(
     return (lo, hi)
 
 
+def seed_arg(text: str) -> int:
+    """argparse type of ``--seeds``: a non-negative integer (else a one-line usage error)."""
+    return _int_at_least(text, 0, "a non-negative")
+
+
+def jobs_arg(text: str) -> int:
+    """argparse type of ``--jobs``: a positive integer (else a one-line usage error)."""
+    return _int_at_least(text, 1, "a positive")
+
+
+def _int_at_least(text: str, minimum: int, what: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = minimum - 1
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"expected {what} integer, got {text!r}")
+    return value
+
+
 def map_jobs(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int, progress: bool) -> list:
     """``[fn(w) for w in work]`` in ``jobs`` worker processes (1: in this one), in order,
     with a progress bar on stderr."""
@@ -962,9 +984,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Track the simulated scenarios and print the stage-1 metrics per seed.",
     )
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(6)))
+    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=list(range(6)))
     parser.add_argument("--beams", nargs="+", type=int, default=[5])
-    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--jobs", type=jobs_arg, default=1)
     parser.add_argument("--json", help="also write the metrics to this file")
     parser.add_argument(
         "--set",

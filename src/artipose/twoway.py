@@ -245,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     from .handsim import SCENARIOS
-    from .track import map_jobs, parse_overrides, total_interval
+    from .track import jobs_arg, map_jobs, parse_overrides, seed_arg, total_interval
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.twoway",
@@ -253,9 +253,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "lost frames and keypoint errors of both paths and of the per-frame choice.",
     )
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(6)))
+    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=list(range(6)))
     parser.add_argument("--beam", type=int, default=5)
-    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--jobs", type=jobs_arg, default=1)
     parser.add_argument(
         "--window",
         type=int,
