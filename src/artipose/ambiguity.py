@@ -195,19 +195,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m artipose.ambiguity``: the per-finger silhouette floor against stage 1."""
     import argparse
 
+    from .cli import nonnegative_int, positive_int
     from .handsim import SCENARIOS
     from .output import atomic_path, write_json
-    from .track import jobs_arg, map_jobs, seed_arg
+    from .track import map_jobs
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.ambiguity",
         description="Per finger: what one frame's silhouette leaves open, against stage 1.",
     )
     parser.add_argument("--scenario", default="random", choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=[0, 1])
+    parser.add_argument("--seeds", nargs="+", type=nonnegative_int, default=[0, 1])
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--tolerance-px", type=int, default=20)
-    parser.add_argument("--jobs", type=jobs_arg, default=1)
+    parser.add_argument("--jobs", type=positive_int, default=1)
     parser.add_argument("--out", required=True, help="folder for the results")
     args = parser.parse_args(argv)
     if args.samples < 2 or args.tolerance_px < 0:

@@ -76,11 +76,13 @@ def _integer(text: str, minimum: int, what: str) -> int:
     return value
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: a positive integer (else a one-line usage error)."""
     return _integer(text, 1, "positive")
 
 
-def _seed(text: str) -> int:
+def nonnegative_int(text: str) -> int:
+    """argparse type: a non-negative integer, e.g. a seed (else a one-line usage error)."""
     return _integer(text, 0, "non-negative")
 
 
@@ -671,7 +673,7 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument(
         "--beam",
-        type=_positive_int,
+        type=positive_int,
         default=5,
         metavar="B",
         help="hypotheses kept per frame in stage 1 (default 5)",
@@ -749,7 +751,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     refine.add_argument(
         "--beam",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         metavar="B",
         help="ekf only: hypotheses kept per frame (default 4)",
@@ -768,7 +770,7 @@ def _parser() -> argparse.ArgumentParser:
     experiment.add_argument("--out", metavar="DIR", help="output folder")
     experiment.add_argument(
         "--seed",
-        type=_seed,
+        type=nonnegative_int,
         default=None,
         metavar="N",
         help="random seed (default: the experiment's own)",
@@ -787,11 +789,11 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument("--list", action="store_true", help="list the scenarios")
     simulate.add_argument("--out", metavar="DIR", help="output folder")
     simulate.add_argument(
-        "--seed", type=_seed, default=0, metavar="N", help="random seed (default 0)"
+        "--seed", type=nonnegative_int, default=0, metavar="N", help="random seed (default 0)"
     )
     simulate.add_argument(
         "--frames",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         metavar="T",
         help="number of frames (default: the scenario's own)",
@@ -901,14 +903,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     lift.add_argument(
         "--person",
-        type=_seed,
+        type=nonnegative_int,
         default=0,
         metavar="N",
         help="which detection where a frame has several, in file order (default 0)",
     )
     lift.add_argument(
         "--max-boxes",
-        type=_positive_int,
+        type=positive_int,
         default=2000,
         metavar="B",
         help="length boxes kept per chain (default 2000; more: slower, usually tighter)",

@@ -425,9 +425,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     from .handrefine import HandRefineConfig
-    from .handsim import SCENARIOS
     from .output import atomic_path, write_json
-    from .track import jobs_arg, map_jobs, seed_arg
+    from .track import add_run_arguments, map_jobs
 
     ap = argparse.ArgumentParser(
         prog="python -m artipose.observability",
@@ -435,8 +434,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "the span of the lengths consistent with the sequence, against stage 2's initial "
         "width (a floor under any guaranteed bound's width).",
     )
-    ap.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
-    ap.add_argument("--seeds", nargs="+", type=seed_arg, default=[0])
+    add_run_arguments(ap, [0])
     ap.add_argument("--fingers", nargs="+", choices=FINGERS, default=list(FINGERS))
     ap.add_argument(
         "--radius-factors",
@@ -453,7 +451,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="simulate each finger with one radius for its three phalanges (no width step "
         "at the joints for the silhouette to show), with fresh noise",
     )
-    ap.add_argument("--jobs", type=jobs_arg, default=1)
     ap.add_argument("--out", required=True, help="folder for the JSON, CSV and PNG")
     args = ap.parse_args(argv)
     if not all(f > 0 for f in args.radius_factors):

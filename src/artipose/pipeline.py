@@ -768,18 +768,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
     import sys
 
-    from .handsim import SCENARIOS
-    from .track import jobs_arg, seed_arg
+    from .track import add_run_arguments
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.pipeline",
         description="Run stage 1 and stage 2 on the simulated scenarios and print the "
         "combined system's criteria per run and over all runs.",
     )
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=list(range(10)))
+    add_run_arguments(parser, range(10))
     parser.add_argument("--beam", type=int, default=5)
-    parser.add_argument("--jobs", type=jobs_arg, default=1)
     parser.add_argument("--json", help="also write the per-run metrics and the summary here")
     parser.add_argument(
         "--known-joints",

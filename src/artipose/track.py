@@ -937,26 +937,29 @@ def total_interval(
     return (lo, hi)
 
 
-def seed_arg(text: str) -> int:
-    """argparse type of ``--seeds``: a non-negative integer (else a one-line usage error)."""
-    return _int_at_least(text, 0, "a non-negative")
+def add_run_arguments(parser: Any, seeds: Sequence[int]) -> None:
+    """The evaluation commands' ``--scenarios``, ``--seeds`` (default ``seeds``; each a
+    non-negative integer) and ``--jobs`` (a positive integer) on the argparse ``parser``."""
+    from .cli import nonnegative_int, positive_int
+    from .handsim import SCENARIOS
+
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    parser.add_argument("--seeds", nargs="+", type=nonnegative_int, default=list(seeds))
+    parser.add_argument("--jobs", type=positive_int, default=1)
 
 
-def jobs_arg(text: str) -> int:
-    """argparse type of ``--jobs``: a positive integer (else a one-line usage error)."""
-    return _int_at_least(text, 1, "a positive")
-
-
-def _int_at_least(text: str, minimum: int, what: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        value = minimum - 1
-    if value < minimum:
-        raise argparse.ArgumentTypeError(f"expected {what} integer, got {text!r}")
-    return value
+def add_track_overrides(parser: Any) -> None:
+    """``--set NAME=VALUE`` (repeatable) on the argparse ``parser``: a
+    :class:`~artipose.rough.TrackConfig` field changed from its default (read with
+    :func:`parse_overrides`)."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="change a TrackConfig field from its default (repeatable), e.g. "
+        "--set rest_abduction=0.1 --set search_polish=none",
+    )
 
 
 def map_jobs(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int, progress: bool) -> list:
@@ -977,25 +980,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m artipose.track``: the stage-1 criteria over scenarios and seeds."""
     import argparse
 
-    from .handsim import SCENARIOS
-
     parser = argparse.ArgumentParser(
         prog="python -m artipose.track",
         description="Track the simulated scenarios and print the stage-1 metrics per seed.",
     )
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=list(range(6)))
+    add_run_arguments(parser, range(6))
     parser.add_argument("--beams", nargs="+", type=int, default=[5])
-    parser.add_argument("--jobs", type=jobs_arg, default=1)
     parser.add_argument("--json", help="also write the metrics to this file")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="change a TrackConfig field from its default (repeatable), e.g. "
-        "--set rest_abduction=0.1 --set search_polish=none",
-    )
+    add_track_overrides(parser)
     args = parser.parse_args(argv)
     try:
         overrides = parse_overrides(args.set)

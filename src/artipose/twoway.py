@@ -244,18 +244,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     and seeds."""
     import argparse
 
-    from .handsim import SCENARIOS
-    from .track import jobs_arg, map_jobs, parse_overrides, seed_arg, total_interval
+    from .track import (
+        add_run_arguments,
+        add_track_overrides,
+        map_jobs,
+        parse_overrides,
+        total_interval,
+    )
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.twoway",
         description="Track the simulated scenarios forwards and backwards and print the "
         "lost frames and keypoint errors of both paths and of the per-frame choice.",
     )
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=seed_arg, default=list(range(6)))
+    add_run_arguments(parser, range(6))
     parser.add_argument("--beam", type=int, default=5)
-    parser.add_argument("--jobs", type=jobs_arg, default=1)
     parser.add_argument(
         "--window",
         type=int,
@@ -263,13 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"frames whose disagreements decide each frame's pass (odd; default {WINDOW})",
     )
     parser.add_argument("--json", help="also write the per-run numbers to this file")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="change a TrackConfig field (as in python -m artipose.track)",
-    )
+    add_track_overrides(parser)
     args = parser.parse_args(argv)
     try:
         overrides = parse_overrides(args.set)
