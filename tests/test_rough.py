@@ -7,6 +7,7 @@ ancestry by construction.
 """
 
 import math
+import warnings
 from dataclasses import replace
 
 import mpmath
@@ -861,6 +862,23 @@ def test_finger_log_prior_monotone_inside(direction, nb, s):
         pred + np.array([1.01, 2.0, 5.0])[:, None] * nb * d * sigma, pred, sigma, nb, s
     )
     np.testing.assert_allclose(beyond, np.log(s), rtol=1e-12)
+
+
+def test_finger_log_prior_without_the_flat_part_is_the_thesis_gaussian():
+    """``surprise`` 0 (the thesis' eq. 2.12): the truncated Gaussian's log inside the
+    neighbourhood and ``_LOG_TINY`` outside, without a log-of-zero warning."""
+    pred = np.array([0.2, 0.0, 0.3, 0.1])
+    sigma = np.array([0.3, 0.07, 0.3, 0.3])
+    z = np.array([[0.0, 0.0, 0.0, 0.0], [1.0, -0.5, 0.3, 2.0], [0.0, 0.0, 3.5, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = finger_log_prior(pred + z * sigma, pred, sigma, 2.5, 0.0)
+    zz = ((pred + z * sigma) - pred) / sigma
+    np.testing.assert_allclose(got[:2], -0.5 * (zz[:2] ** 2).sum(axis=1), rtol=1e-12)
+    assert got[2] < -1e29  # outside the neighbourhood: no prior at all
+    # the flat part's limit: a tiny surprise gives the same inside values
+    tiny = finger_log_prior(pred + z * sigma, pred, sigma, 2.5, 1e-12)
+    np.testing.assert_allclose(tiny[:2], got[:2], atol=1e-9)
 
 
 # ---------------------------------------------------------------------------------------

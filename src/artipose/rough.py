@@ -71,6 +71,7 @@ __all__ = [
     "Hypothesis",
     "FrameResult",
     "Track",
+    "reverse_index",
     "InitialisationError",
     "initialise",
     "mean_overhang",
@@ -239,6 +240,13 @@ class FrameResult:
     features: Features | None = None
 
 
+def reverse_index(start: int, k: int, frames: int) -> int | None:
+    """The frame of a backward pass of ``frames`` frames, run from forward frame ``start``
+    down to 0, that is forward frame ``k``: ``start - k``, None outside the pass."""
+    j = start - k
+    return j if 0 <= j < frames else None
+
+
 @dataclass(frozen=True)
 class Track:
     """A whole sequence: per-frame beams, the hand shape used and the smoothed best path
@@ -262,25 +270,24 @@ class Track:
     reverse_start: int = -1
     path_source: NDArray[np.int64] | None = field(default=None, repr=False)
 
-    def _from_reverse(self, k: int) -> bool:
-        return (
-            self.reverse is not None
-            and self.path_source is not None
-            and int(self.path_source[k]) == 1
-            and 0 <= self.reverse_start - k < len(self.reverse.frames)
-        )
+    def _reverse_index(self, k: int) -> int | None:
+        """The backward pass' frame that the path takes frame ``k`` from (None: the
+        forward pass')."""
+        if self.reverse is None or self.path_source is None or int(self.path_source[k]) != 1:
+            return None
+        return reverse_index(self.reverse_start, k, len(self.reverse.frames))
 
     def path_frame(self, k: int) -> FrameResult:
         """Frame ``k`` as seen by the pass the path takes it from (its features, status
         and beam)."""
-        if self._from_reverse(k):
-            return self.reverse.frames[self.reverse_start - k]
-        return self.frames[k]
+        j = self._reverse_index(k)
+        return self.frames[k] if j is None else self.reverse.frames[j]
 
     def path_hypothesis(self, k: int) -> Hypothesis | None:
         """The hypothesis of frame ``k`` on the smoothed best path (None without one)."""
-        if self._from_reverse(k):
-            return self.reverse.path_hypothesis(self.reverse_start - k)
+        j = self._reverse_index(k)
+        if j is not None:
+            return self.reverse.path_hypothesis(j)
         fr = self.frames[k]
         j = self.best[k] if k < len(self.best) else -1
         return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None
@@ -664,6 +671,8 @@ def finger_log_prior(
     z = (angles - predicted) / sigma
     inside = np.all(np.abs(z) <= neighbourhood + 1e-9, axis=1)
     gauss = np.where(inside, np.log1p(-surprise) - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
+    if surprise == 0:  # the thesis' prior: logaddexp(gauss, log 0) is gauss
+        return gauss
     return np.logaddexp(gauss, np.log(surprise))
 
 

@@ -58,7 +58,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hand import ANGLE_NAMES, KEYPOINT_NAMES, HandShape, palm_rotation
-from .rough import FrameResult, Hypothesis, PackedMasks, RoughTracker, Track, TrackConfig
+from .rough import (
+    FrameResult,
+    Hypothesis,
+    PackedMasks,
+    RoughTracker,
+    Track,
+    TrackConfig,
+    reverse_index,
+)
 
 __all__ = [
     "LOST_THRESHOLD",
@@ -179,8 +187,8 @@ def _frame_seconds(track: Track) -> list[float]:
     secs = [fr.seconds for fr in track.frames]
     if track.reverse is not None:
         for j, fr in enumerate(track.reverse.frames):
-            k = track.reverse_start - j
-            if 0 <= k < len(secs):
+            k = reverse_index(track.reverse_start, j, len(secs))  # the same map both ways
+            if k is not None:
                 secs[k] += fr.seconds
     return secs
 

@@ -31,12 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .polish import disagreement
-from .rough import RoughTracker, Track, TrackConfig
+from .rough import RoughTracker, Track, TrackConfig, reverse_index
 
 __all__ = [
     "BackwardPass",
     "TwoWayPath",
     "backward_pass",
+    "start_frame",
     "two_way_path",
     "two_way_track",
     "evaluate_two_way",
@@ -56,10 +57,8 @@ class BackwardPass:
 
     def pose(self, k: int) -> NDArray[np.float64] | None:
         """(25,) the backward smoothed path's pose at forward frame ``k`` (None without)."""
-        j = self.start - k
-        if not 0 <= j < len(self.track.frames):
-            return None
-        return self.track.path_pose(j)
+        j = reverse_index(self.start, k, len(self.track.frames))
+        return None if j is None else self.track.path_pose(j)
 
 
 @dataclass(frozen=True)
@@ -77,6 +76,16 @@ class TwoWayPath:
         return None if self.source[k] == NONE else self.poses[k]
 
 
+def start_frame(forward: Track) -> int | None:
+    """The frame a backward pass of ``forward`` starts from: its last frame with a beam
+    (None when it has no shape or no such frame)."""
+    if forward.shape is None:
+        return None
+    return next(
+        (k for k in range(len(forward.frames) - 1, -1, -1) if forward.frames[k].hypotheses), None
+    )
+
+
 def backward_pass(
     masks: Sequence[NDArray[np.bool_] | None],
     forward: Track,
@@ -88,9 +97,7 @@ def backward_pass(
     Raises ValueError when the forward track has no shape or no frame with a beam."""
     if forward.shape is None:
         raise ValueError("the forward track never initialised: nothing to start from")
-    start = next(
-        (k for k in range(len(forward.frames) - 1, -1, -1) if forward.frames[k].hypotheses), None
-    )
+    start = start_frame(forward)
     if start is None:
         raise ValueError("the forward track has no frame with hypotheses")
     fr = forward.frames[start]
@@ -157,7 +164,7 @@ def _passes(
 ) -> tuple[BackwardPass, TwoWayPath] | None:
     """:func:`backward_pass` and :func:`two_way_path`; None when the forward track has no
     shape or no beam to start from."""
-    if forward.shape is None or not any(fr.hypotheses for fr in forward.frames):
+    if start_frame(forward) is None:
         return None
     back = backward_pass(masks, forward, config)
     return back, two_way_path(forward, back, masks, window=window)
