@@ -148,22 +148,28 @@ _FINGER_LIMITS = np.array(
 )
 
 
-def _rot_x(a: NDArray[np.float64]) -> NDArray[np.float64]:
+def _rot(a: NDArray[np.float64], i: int, j: int) -> NDArray[np.float64]:
+    """(..., 3, 3) rotations by angles ``a`` (...) in the plane of axes ``i`` -> ``j``: the
+    identity with ``[[c, -s], [s, c]]`` in rows and columns ``(i, j)``."""
+    a = np.asarray(a, dtype=float)
     c, s = np.cos(a), np.sin(a)
-    z, o = np.zeros_like(a), np.ones_like(a)
-    return np.stack([o, z, z, z, c, -s, z, s, c], axis=-1).reshape(*np.shape(a), 3, 3)
+    out = np.zeros((*a.shape, 3, 3))
+    out[..., 3 - i - j, 3 - i - j] = 1.0
+    out[..., i, i], out[..., i, j] = c, -s
+    out[..., j, i], out[..., j, j] = s, c
+    return out
+
+
+def _rot_x(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return _rot(a, 1, 2)
 
 
 def _rot_y(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    c, s = np.cos(a), np.sin(a)
-    z, o = np.zeros_like(a), np.ones_like(a)
-    return np.stack([c, z, s, z, o, z, -s, z, c], axis=-1).reshape(*np.shape(a), 3, 3)
+    return _rot(a, 2, 0)
 
 
 def _rot_z(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    c, s = np.cos(a), np.sin(a)
-    z, o = np.zeros_like(a), np.ones_like(a)
-    return np.stack([c, -s, z, s, c, z, z, z, o], axis=-1).reshape(*np.shape(a), 3, 3)
+    return _rot(a, 0, 1)
 
 
 def _finger_bases() -> NDArray[np.float64]:
