@@ -159,6 +159,20 @@ def test_not_an_image_or_video_is_an_input_error(tmp_path: Path, name: str, cont
         read_frames(p)  # raised by the call, before any frame is asked for
 
 
+def test_a_broken_video_named_relatively_is_not_named_twice(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The video reader names the file by its absolute path; the message names it once, as
+    given, with no fragment of its folder left inside the reason."""
+    (tmp_path / "clip.mp4").write_bytes(b"not a video")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(InputError) as err:
+        list_inputs("clip.mp4")
+    msg = str(err.value)
+    assert msg.startswith("clip.mp4: not an image or a video (")
+    assert str(tmp_path) not in msg and msg.count("clip.mp4") == 1
+
+
 def test_missing_path_and_empty_folder(tmp_path: Path) -> None:
     missing = tmp_path / "nowhere"
     with pytest.raises(InputError, match=r"nowhere: no such file") as err:

@@ -8,6 +8,7 @@ import io
 import json
 import math
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -25,6 +26,7 @@ from artipose.track import (
     evaluate_track,
     rotation_directions,
     run_track,
+    untracked_reason,
 )
 
 OUTPUTS = (
@@ -420,6 +422,41 @@ def test_mask_option_on_binary_frames(small_dir, tmp_path):
     assert [f["status"] for f in a] == [f["status"] for f in b] == ["initialised", "ok", "ok"]
     for fa, fb in zip(a, b, strict=True):
         assert [h["pose"] for h in fa["hypotheses"]] == [h["pose"] for h in fb["hypotheses"]]
+
+
+def test_grey_images_taken_as_masks_say_why_nothing_was_tracked(seq, small_dir, tmp_path):
+    """Grey photographs (a bright hand on a grey, not black, background) passed with
+    ``--mask`` become white frames: ``track`` says so beside the counts, ``run`` in its
+    one-line error; the same frames segmented by Otsu track, with no such line."""
+    grey = tmp_path / "grey"
+    grey.mkdir()
+    for i in range(3):
+        iio.imwrite(grey / f"{i:04d}.png", np.where(seq.masks[i], 220, 40).astype(np.uint8))
+    code, out, err = track(str(grey), "--out", str(tmp_path / "m"), "--beam", "1", "--mask")
+    assert code == 0, err
+    line = [x for x in out.splitlines() if "no frame tracked" in x]
+    assert len(line) == 1 and "3 of 3 frames: no hand" in line[0] and "--mask" in line[0]
+    code, out, err = track(str(grey), "--out", str(tmp_path / "o"), "--beam", "1")
+    assert code == 0, err
+    assert "no frame tracked" not in out
+    assert [f["status"] for f in poses(tmp_path / "o")["frames"]] == ["initialised", "ok", "ok"]
+    rc = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(rc):
+        code = main(["run", str(grey), "--out", str(tmp_path / "r"), "--mask"])
+    assert code != 0
+    errors = [x for x in rc.getvalue().splitlines() if x.startswith("artipose: error: ")]
+    assert len(errors) == 1  # beside the progress bars
+    assert "never found the open palm" in errors[0] and "3 of 3 frames: no hand" in errors[0]
+
+
+def test_untracked_reason_is_none_once_a_frame_has_a_hypothesis(seq):
+    hyp = Hypothesis(np.zeros(25), 1.0, None, {}, ())
+    empty = FrameResult(0, "no hand", (), 0, 0.0, note="no silhouette")
+    some = FrameResult(1, "ok", (hyp,), 1, 0.0)
+    assert untracked_reason(Track((empty, some), seq.shape, (-1, 0))) is None
+    both = Track((empty, replace(empty, index=1, note="")), None, (-1, -1))
+    assert untracked_reason(both) == "1 of 2 frames: no hand, no silhouette"
+    assert untracked_reason(Track((), None, ())) is None
 
 
 def test_left_hand(seq, tmp_path):

@@ -514,6 +514,8 @@ def _track(args: argparse.Namespace) -> int:
         f"({statuses}) in {elapsed:.1f} s, {s['seconds_per_frame']:.3g} s per frame, "
         f"{s['candidates_per_frame']:.0f} candidates per frame"
     )
+    if s.get("untracked"):
+        print(f"  no frame tracked: {s['untracked']}")
     if report.metrics is not None:
         for key, label in (("smoothed", "smoothed path"), ("per_frame", "per-frame best")):
             m = report.metrics[key]
@@ -710,12 +712,14 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="artipose",
-        description="Shape and pose of articulated chains from monocular video (stage 2: "
-        "guided-ellipsoid set-membership estimation and an EKF baseline).",
+        description="Shape and pose of articulated chains from monocular video: a hand "
+        "tracked from its silhouettes with a beam of hypotheses (stage 1), then its lengths "
+        "and angles bounded by guided-ellipsoid set-membership estimation, beside an EKF "
+        "baseline (stage 2).",
     )
     parser.add_argument("--version", action="version", version=f"artipose {__version__}")
-    # Later subcommands (track, run, lift, simulate) are added here, each with its own
-    # _add_<name>(sub) and handler; main() dispatches on args.handler.
+    # Each subcommand has its own _add_<name>(sub) and handler; main() dispatches on
+    # args.handler.
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     refine = sub.add_parser(

@@ -110,7 +110,10 @@ def _one_line(err: BaseException, path: str | None = None, limit: int = 140) -> 
     text = str(err).strip()
     line = text.splitlines()[0].strip() if text else type(err).__name__
     if path:
-        line = line.replace(path, "the file")
+        # the reader may name the file by its absolute path: the longest spelling first
+        spellings = {path, os.path.abspath(path), str(Path(path).resolve())}
+        for name in sorted(spellings, key=len, reverse=True):
+            line = line.replace(name, "the file")
     line = line.split(". ")[0].strip()
     if len(line) > limit:
         line = line[: limit - 3].rstrip() + "..."

@@ -523,8 +523,8 @@ def run_pipeline(
     if track is None or track.shape is None:
         raise InputError(
             f"{os.fspath(input_path)}: stage 1 never found the open palm it starts from, so "
-            "there is nothing for stage 2 to refine (stage 1's results are in "
-            f"{out / 'stage1'})"
+            f"there is nothing for stage 2 to refine (stage 1's results are in {out / 'stage1'})"
+            + (f". {why}" if (why := stage1.summary.get("untracked")) else "")
         )
     ref = refine_hand(track, rules, config, progress=progress)
     t2 = time.perf_counter()

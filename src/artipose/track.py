@@ -826,8 +826,26 @@ def run_track(
         "two_way": track.reverse is not None,
         "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
         "truth": None if tpath is None else os.fspath(tpath),
+        "untracked": untracked_reason(track, as_mask),
     }
     return TrackReport(out, len(track.frames), tuple(written), metrics, summary, track, tuple(info))
+
+
+def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
+    """Why no frame of ``track`` has a hypothesis, in a few words: the commonest status and
+    note of its frames (``'12 of 12 frames: no hand, the silhouette fills the frame ...'``),
+    with a word on ``--mask`` where the masks fill the frame (every nonzero pixel is hand,
+    so an image that is not a mask becomes one white frame). None when a frame has one."""
+    if not track.frames or any(fr.hypotheses for fr in track.frames):
+        return None
+    counts: dict[tuple[str, str], int] = {}
+    for fr in track.frames:
+        counts[(fr.status, fr.note)] = counts.get((fr.status, fr.note), 0) + 1
+    (status, note), n = max(counts.items(), key=lambda item: item[1])
+    text = f"{n} of {len(track.frames)} frames: {status}" + (f", {note}" if note else "")
+    if as_mask and "fills the frame" in note:
+        text += "; --mask takes every nonzero pixel as hand: are these images masks?"
+    return text
 
 
 # ----------------------------------------------------------------------------- evaluation

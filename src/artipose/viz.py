@@ -80,10 +80,18 @@ def plot_ranges(
     for j in range(k, rows * cols):
         axes[j % rows, j // rows].set_visible(False)
     axes[0, 0].legend(loc="best", fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
+    _tight_with_title(fig, title)
     _save(fig, path)
+
+
+def _tight_with_title(fig: plt.Figure, title: str) -> None:
+    """``fig.tight_layout()`` leaving the top half inch to the figure's ``title`` (tight
+    layout alone lets the suptitle overlap the first row of axes)."""
+    if not title:
+        fig.tight_layout()
+        return
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / fig.get_figheight()))
 
 
 def plot_gaussian_track(
@@ -117,9 +125,7 @@ def plot_gaussian_track(
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("frame")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
+    _tight_with_title(fig, title)
     _save(fig, path)
 
 
