@@ -1,0 +1,64 @@
+"""The documentation names code that exists: every ``module.name`` (and
+``module.Class.member``) that README.md and docs/architecture.md cite resolves in the
+package, so that a rename or a removal cannot leave the map of the code behind."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import pkgutil
+import re
+from pathlib import Path
+
+import pytest
+
+import artipose
+
+ROOT = Path(__file__).resolve().parents[1]
+MODULES = {m.name for m in pkgutil.iter_modules(artipose.__path__)}
+FILE_ENDINGS = {"json", "png", "csv", "toml", "mp4", "html", "md", "py", "npz", "txt", "gif"}
+REFERENCE = re.compile(r"(?<![\w/.-])(?:artipose\.)?([a-z_]+)\.([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?")
+
+
+def references(text: str) -> list[tuple[str, str, str]]:
+    """``(module, name, member)`` of every dotted name whose first part is a module of the
+    package (file names such as ``hand.toml`` or ``lift.json`` left out)."""
+    out = []
+    for module, name, member in REFERENCE.findall(text):
+        if module in MODULES and name not in FILE_ENDINGS:
+            out.append((module, name, member))
+    return sorted(set(out))
+
+
+def _has(obj: object, name: str) -> bool:
+    if name.endswith("_"):  # a prefix, as in ``kernels.fuse_*``
+        return any(n.startswith(name) for n in dir(obj))
+    if hasattr(obj, name):
+        return True
+    fields = getattr(obj, "__dataclass_fields__", {}) if dataclasses.is_dataclass(obj) else {}
+    return name in fields or name in getattr(obj, "__annotations__", {})
+
+
+def test_the_reference_pattern_finds_what_it_should():
+    text = (
+        "`polish.disagreement`, artipose.rough.TrackConfig.beam, `hand.toml`, "
+        "`lift.json`, numpy.linalg.norm and ./rough.py"
+    )
+    assert references(text) == [("polish", "disagreement", ""), ("rough", "TrackConfig", "beam")]
+    rough = importlib.import_module("artipose.rough")
+    assert _has(rough.TrackConfig, "beam") and _has(rough, "smooth_")
+    assert not _has(rough, "no_such_function") and not _has(rough.TrackConfig, "no_field")
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
+def test_every_cited_name_exists(doc):
+    refs = references((ROOT / doc).read_text(encoding="utf-8"))
+    assert len(refs) > 10  # the pattern still finds the citations
+    missing = []
+    for module, name, member in refs:
+        mod = importlib.import_module(f"artipose.{module}")
+        if not _has(mod, name):
+            missing.append(f"{module}.{name}")
+        elif member and not _has(getattr(mod, name), member):
+            missing.append(f"{module}.{name}.{member}")
+    assert not missing, f"{doc} cites names the package does not have: {missing}"
