@@ -1,11 +1,12 @@
-"""The documentation names code that exists: every ``module.name`` (and
-``module.Class.member``) that README.md and docs/architecture.md cite resolves in the
-package, so that a rename or a removal cannot leave the map of the code behind."""
+"""The documentation names code that exists: every ``module.name``, ``module.Class.member``
+and ``Class.member`` that README.md and docs/architecture.md cite resolves in the package,
+so that a rename or a removal cannot leave the map of the code behind."""
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 import pkgutil
 import re
 from pathlib import Path
@@ -18,6 +19,18 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULES = {m.name for m in pkgutil.iter_modules(artipose.__path__)}
 FILE_ENDINGS = {"json", "png", "csv", "toml", "mp4", "html", "md", "py", "npz", "txt", "gif"}
 REFERENCE = re.compile(r"(?<![\w/.-])(?:artipose\.)?([a-z_]+)\.([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?")
+
+CLASS_MEMBER = re.compile(r"(?<![\w/.-])([A-Z][A-Za-z0-9]+)\.([A-Za-z_]\w*)")
+
+
+def _classes() -> dict[str, type]:
+    """The package's classes by name (the first module that defines a name wins)."""
+    out: dict[str, type] = {}
+    for m in sorted(MODULES - {"__main__"}):
+        for name, obj in vars(importlib.import_module(f"artipose.{m}")).items():
+            if inspect.isclass(obj) and obj.__module__.startswith("artipose."):
+                out.setdefault(name, obj)
+    return out
 
 
 def references(text: str) -> list[tuple[str, str, str]]:
@@ -62,3 +75,13 @@ def test_every_cited_name_exists(doc):
         elif member and not _has(getattr(mod, name), member):
             missing.append(f"{module}.{name}.{member}")
     assert not missing, f"{doc} cites names the package does not have: {missing}"
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
+def test_every_cited_class_member_exists(doc):
+    classes = _classes()
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    refs = sorted({(c, m) for c, m in CLASS_MEMBER.findall(text) if c in classes})
+    assert refs
+    missing = [f"{c}.{m}" for c, m in refs if not _has(classes[c], m)]
+    assert not missing, f"{doc} cites members the classes do not have: {missing}"
