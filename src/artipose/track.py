@@ -79,6 +79,7 @@ __all__ = [
     "poses_json",
     "evaluate_scenarios",
     "total_interval",
+    "untracked_reason",
 ]
 
 LOST_THRESHOLD = 0.25
@@ -115,7 +116,8 @@ class TrackReport:
     files written (names in DIR, in the order written), the metrics (None without
     ``truth.json``) and a short summary (``frames``, ``statuses`` counts,
     ``seconds_per_frame`` (both passes' with ``two_way``), ``candidates_per_frame``,
-    ``hypotheses_per_frame``, ``input``, ``beam``, ``side``, ``truth``, ``two_way``), and
+    ``hypotheses_per_frame``, ``input``, ``beam``, ``side``, ``truth``, ``two_way``,
+    ``untracked``: :func:`untracked_reason`, None once a frame is tracked), and
     the track itself with the frames' read
     information (for stage 2, :mod:`artipose.pipeline`)."""
 
