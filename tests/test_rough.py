@@ -1343,3 +1343,25 @@ def test_the_flat_hand_turned_either_way_about_its_own_axes_has_one_outline():
         bent[[13, 15, 16]] = bent_flip[[13, 15, 16]] = 0.9  # the middle finger bent
         kp = keypoints(shape, np.stack([bent, bent_flip]))[..., :2]
         assert np.linalg.norm(kp[0, 12] - kp[1, 12]) > 3.0  # its tip
+
+
+# ---------------------------------------------------------------------------------------
+# frame statuses: a gap in the hand, and starting again
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("gap", [2, 3])
+def test_three_frames_without_a_hand_end_the_track_until_an_open_palm(gap):
+    """Two frames without a hand leave the track to go on; from three on, the tracker waits
+    for the open palm again (the folded hand of a later frame does not start it)."""
+    seq = make_hand_sequence("finger-bend", 0)
+    tracker = RoughTracker(TrackConfig(beam=1, polish=None, search_polish=None))
+    empty = np.zeros_like(seq.masks[0])
+    masks = [seq.masks[0], seq.masks[1], *[empty] * gap, seq.masks[30], seq.masks[2]]
+    statuses = [tracker.step(m).status for m in masks]
+    assert statuses[: 2 + gap] == ["initialised", "ok", *["no hand"] * gap]
+    after = statuses[2 + gap :]
+    if gap == 2:  # the track goes on from frame 1's beam, even to the folded hand
+        assert after[0] in ("ok", "coasting") and after[1] != "waiting"
+    else:  # the folded hand cannot start a track; frame 2, an open palm, does
+        assert after == ["waiting", "initialised"]

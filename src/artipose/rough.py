@@ -225,11 +225,13 @@ def _polished(h: Hypothesis, pose: NDArray[np.float64], before: float, after: fl
 
 @dataclass(frozen=True)
 class FrameResult:
-    """The beam at one frame. ``status``: 'ok'; 'initialised' (the open palm was fitted);
-    'coasting' (no candidate passed even relaxed thresholds: the predictions are kept);
-    'waiting' (no initialisation yet: the first frames must show the open palm); 'lost'
-    (nothing explained the silhouette and no open palm to restart from); 'no hand';
-    'unreadable'."""
+    """The beam at one frame. ``status``: 'ok'; 'initialised' (the open palm was fitted:
+    the first time, or again where nothing explained the silhouette and five fingers
+    showed, ``note`` 'lost: re-initialised'); 'coasting' (no candidate passed even relaxed
+    thresholds: the predictions are kept); 'waiting' (no track to go on from: before the
+    first open palm, or after three frames in a row without a hand, until an open palm
+    shows); 'no hand' (the silhouette has no hand, ``note`` says why); 'unreadable' (the
+    frame could not be read)."""
 
     index: int
     status: str
