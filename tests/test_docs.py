@@ -17,6 +17,8 @@ import artipose
 
 ROOT = Path(__file__).resolve().parents[1]
 MODULES = {m.name for m in pkgutil.iter_modules(artipose.__path__)}
+# each page, and how many module citations it has at least (the pattern still finds them)
+DOCS = {"README.md": 10, "docs/architecture.md": 50, "docs/stage1-trials.md": 0}
 FILE_ENDINGS = {"json", "png", "csv", "toml", "mp4", "html", "md", "py", "npz", "txt", "gif"}
 REFERENCE = re.compile(r"(?<![\w/.-])(?:artipose\.)?([a-z_]+)\.([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?")
 
@@ -63,10 +65,10 @@ def test_the_reference_pattern_finds_what_it_should():
     assert not _has(rough, "no_such_function") and not _has(rough.TrackConfig, "no_field")
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
+@pytest.mark.parametrize("doc", DOCS)
 def test_every_cited_name_exists(doc):
     refs = references((ROOT / doc).read_text(encoding="utf-8"))
-    assert len(refs) > 10  # the pattern still finds the citations
+    assert len(refs) >= DOCS[doc]
     missing = []
     for module, name, member in refs:
         mod = importlib.import_module(f"artipose.{module}")
@@ -77,11 +79,11 @@ def test_every_cited_name_exists(doc):
     assert not missing, f"{doc} cites names the package does not have: {missing}"
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
+@pytest.mark.parametrize("doc", DOCS)
 def test_every_cited_class_member_exists(doc):
     classes = _classes()
     text = (ROOT / doc).read_text(encoding="utf-8")
     refs = sorted({(c, m) for c, m in CLASS_MEMBER.findall(text) if c in classes})
-    assert refs
+    assert refs or not DOCS[doc]
     missing = [f"{c}.{m}" for c, m in refs if not _has(classes[c], m)]
     assert not missing, f"{doc} cites members the classes do not have: {missing}"
