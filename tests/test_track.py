@@ -616,6 +616,8 @@ def test_the_interval_of_a_total_over_seeds_covers_the_true_total():
         (["--jobs", "0"], "--jobs: expected a positive integer, got '0'"),
         (["--seeds", "0", "-1"], "--seeds: expected a non-negative integer, got '-1'"),
         (["--seeds", "one"], "--seeds: expected a non-negative integer, got 'one'"),
+        (["--seeds", "3-1"], "--seeds: the range '3-1' runs backwards"),
+        (["--seeds", "0-x"], "--seeds: expected a non-negative integer or a range A-B"),
     ],
 )
 def test_the_evaluation_commands_refuse_bad_seeds_and_jobs_before_any_work(
@@ -631,3 +633,15 @@ def test_the_evaluation_commands_refuse_bad_seeds_and_jobs_before_any_work(
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()[-1]) < 200
     assert not (tmp_path / "out").exists()
+
+
+def test_seeds_take_ranges_and_flatten_in_order():
+    import argparse
+
+    from artipose.cli import add_seeds_argument
+
+    parser = argparse.ArgumentParser()
+    add_seeds_argument(parser, [7])
+    assert parser.parse_args([]).seeds == [7]
+    assert parser.parse_args(["--seeds", "4", "0-2", "9-9"]).seeds == [4, 0, 1, 2, 9]
+    assert parser.parse_args(["--seeds", "36-71"]).seeds == list(range(36, 72))

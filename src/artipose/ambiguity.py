@@ -195,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m artipose.ambiguity``: the per-finger silhouette floor against stage 1."""
     import argparse
 
-    from .cli import nonnegative_int, positive_int
+    from .cli import add_seeds_argument, positive_int
     from .handsim import SCENARIOS
     from .output import atomic_path, write_json
     from .track import map_jobs
@@ -205,7 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Per finger: what one frame's silhouette leaves open, against stage 1.",
     )
     parser.add_argument("--scenario", default="random", choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=nonnegative_int, default=[0, 1])
+    add_seeds_argument(parser, [0, 1])
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--tolerance-px", type=int, default=20)
     parser.add_argument("--jobs", type=positive_int, default=1)

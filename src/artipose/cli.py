@@ -86,6 +86,44 @@ def nonnegative_int(text: str) -> int:
     return _integer(text, 0, "non-negative")
 
 
+def seed_range(text: str) -> list[int]:
+    """argparse type: a non-negative seed ``N`` or an inclusive range ``A-B`` of them
+    (``0-35``), as a list (else a one-line usage error)."""
+    first, sep, last = text.partition("-")
+    if not sep or not first:  # a plain number, or a negative one
+        return [nonnegative_int(text)]
+    try:
+        lo, hi = nonnegative_int(first), nonnegative_int(last)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected a non-negative integer or a range A-B of them, got {text!r}"
+        ) from None
+    if hi < lo:
+        raise argparse.ArgumentTypeError(f"the range {text!r} runs backwards")
+    return list(range(lo, hi + 1))
+
+
+class SeedsAction(argparse.Action):
+    """``--seeds`` of :func:`seed_range` items, flattened into one list of seeds."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        setattr(namespace, self.dest, [seed for item in values for seed in item])
+
+
+def add_seeds_argument(parser: argparse.ArgumentParser, default: Sequence[int]) -> None:
+    """``--seeds N|A-B [...]`` on ``parser``: seeds and inclusive ranges, default
+    ``default``."""
+    parser.add_argument(
+        "--seeds",
+        nargs="+",
+        type=seed_range,
+        action=SeedsAction,
+        default=list(default),
+        metavar="N|A-B",
+        help="seeds, or inclusive ranges of them such as 0-35",
+    )
+
+
 def _check_out(out: str) -> Path:
     """The output folder; refused if it exists and is not a folder (nothing is created)."""
     path = Path(out)

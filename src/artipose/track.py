@@ -967,12 +967,13 @@ def total_interval(
 
 def add_run_arguments(parser: Any, seeds: Sequence[int]) -> None:
     """The evaluation commands' ``--scenarios``, ``--seeds`` (default ``seeds``; each a
-    non-negative integer) and ``--jobs`` (a positive integer) on the argparse ``parser``."""
-    from .cli import nonnegative_int, positive_int
+    non-negative integer or an inclusive range ``A-B``) and ``--jobs`` (a positive
+    integer) on the argparse ``parser``."""
+    from .cli import add_seeds_argument, positive_int
     from .handsim import SCENARIOS
 
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    parser.add_argument("--seeds", nargs="+", type=nonnegative_int, default=list(seeds))
+    add_seeds_argument(parser, seeds)
     parser.add_argument("--jobs", type=positive_int, default=1)
 
 
