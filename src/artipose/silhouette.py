@@ -57,6 +57,7 @@ __all__ = [
     "Protrusion",
     "Features",
     "SilhouetteError",
+    "FILLS_FRAME",
     "clean_mask",
     "extract_features",
 ]
@@ -196,6 +197,10 @@ class Features:
     mask: NDArray[np.bool_]
     blobs: int
     notes: tuple[str, ...]
+
+
+FILLS_FRAME = "the silhouette fills the frame"
+"""The start of the :class:`SilhouetteError` of a mask over ``FeatureConfig.max_fill``."""
 
 
 class SilhouetteError(ValueError):
@@ -655,9 +660,7 @@ def extract_features(
     shape = mask.shape
     filled = np.count_nonzero(mask) / mask.size
     if filled > config.max_fill:
-        raise SilhouetteError(
-            f"the silhouette fills the frame ({filled:.0%} of {shape[0]}x{shape[1]} pixels)"
-        )
+        raise SilhouetteError(f"{FILLS_FRAME} ({filled:.0%} of {shape[0]}x{shape[1]} pixels)")
     hand, blobs = clean_mask(mask, config.min_area)
     notes: list[str] = []
     if blobs > 1:

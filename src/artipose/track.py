@@ -49,6 +49,7 @@ import math
 import os
 import sys
 import warnings
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -67,6 +68,7 @@ from .rough import (
     TrackConfig,
     reverse_index,
 )
+from .silhouette import FILLS_FRAME
 
 __all__ = [
     "LOST_THRESHOLD",
@@ -840,12 +842,9 @@ def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
     so an image that is not a mask becomes one white frame). None when a frame has one."""
     if not track.frames or any(fr.hypotheses for fr in track.frames):
         return None
-    counts: dict[tuple[str, str], int] = {}
-    for fr in track.frames:
-        counts[(fr.status, fr.note)] = counts.get((fr.status, fr.note), 0) + 1
-    (status, note), n = max(counts.items(), key=lambda item: item[1])
+    (status, note), n = Counter((fr.status, fr.note) for fr in track.frames).most_common(1)[0]
     text = f"{n} of {len(track.frames)} frames: {status}" + (f", {note}" if note else "")
-    if as_mask and "fills the frame" in note:
+    if as_mask and note.startswith(FILLS_FRAME):
         text += "; --mask takes every nonzero pixel as hand: are these images masks?"
     return text
 
