@@ -1,4 +1,5 @@
-"""Stage 1's part scores and bookkeeping (rough.py) against independent ground truth.
+"""Stage 1's part scores and bookkeeping (partscore, quantise, beamtree, rough) against
+independent ground truth.
 
 Every expected value here is computed in the test from the definition in the thesis
 (SPEC sec. 2: eq. 2.3, 2.5-2.13), never copied from the code under test: pixel counts by
@@ -21,7 +22,15 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 from skimage import draw
 
-from artipose import kernels, rough
+from artipose import kernels, partscore, rough
+from artipose.beamtree import (
+    LOG_TINY,
+    backtrack,
+    finger_log_prior,
+    logaddexp_rows,
+    posterior,
+    smooth_path,
+)
 from artipose.hand import (
     POSE_SIZE,
     default_hand,
@@ -33,33 +42,30 @@ from artipose.hand import (
     pose_limits,
 )
 from artipose.handsim import make_hand_sequence
-from artipose.render import Window, render_masks
-from artipose.rough import (
-    _LOG_TINY,
-    RoughTracker,
-    TrackConfig,
+from artipose.partscore import (
     _along,
     _along_one,
-    _dilate_square,
-    _distinct,
-    _logaddexp_rows,
-    _palm_contour,
     _palm_overhang_dense,
-    _Prediction,
-    _sigmas,
-    _steps,
-    _steps_reference,
-    area_rate,
-    backtrack,
     capsule_overhang,
     cell_likelihood,
-    finger_log_prior,
+    dilate_square,
     mean_overhang,
     palm_overhang,
-    posterior,
-    sample_mask,
-    smooth_path,
     tip_axis_scores,
+)
+from artipose.quantise import (
+    _palm_contour,
+    _steps_reference,
+    area_rate,
+    prior_sigmas,
+    quantisation_steps,
+)
+from artipose.render import Window, render_masks, sample_mask
+from artipose.rough import (
+    RoughTracker,
+    TrackConfig,
+    _distinct,
+    _Prediction,
 )
 from artipose.silhouette import Protrusion
 
@@ -866,7 +872,7 @@ def test_finger_log_prior_monotone_inside(direction, nb, s):
 
 def test_finger_log_prior_without_the_flat_part_is_the_thesis_gaussian():
     """``surprise`` 0 (the thesis' eq. 2.12): the truncated Gaussian's log inside the
-    neighbourhood and ``_LOG_TINY`` outside, without a log-of-zero warning."""
+    neighbourhood and ``LOG_TINY`` outside, without a log-of-zero warning."""
     pred = np.array([0.2, 0.0, 0.3, 0.1])
     sigma = np.array([0.3, 0.07, 0.3, 0.3])
     z = np.array([[0.0, 0.0, 0.0, 0.0], [1.0, -0.5, 0.3, 2.0], [0.0, 0.0, 3.5, 0.0]])
@@ -968,7 +974,9 @@ def test_steps_equal_the_one_contour_at_a_time_reference():
             rng.uniform(0.8, 1.2, (5, 3))
         )
         pose = random_hand_poses(rng, 1, rng.uniform(0, 300, 2), i % 3)[0]
-        np.testing.assert_array_equal(_steps(shape, pose, cfg), _steps_reference(shape, pose, cfg))
+        np.testing.assert_array_equal(
+            quantisation_steps(shape, pose, cfg), _steps_reference(shape, pose, cfg)
+        )
 
 
 def capsule_overhang_plain(start, end, radius, silhouette, near, c_scale, along=16, across=7):
@@ -1025,7 +1033,7 @@ def test_capsule_overhang_equals_the_plain_broadcast(seed, monkeypatch):
     radius = rng.uniform(2, 6, 3)
     ref = capsule_overhang_plain(start, end, radius, sil, near, 30.0)
     for block in (7, 64, 10**6):
-        monkeypatch.setattr(rough, "_BLOCK", block)
+        monkeypatch.setattr(partscore, "_BLOCK", block)
         np.testing.assert_array_equal(
             capsule_overhang(start, end, radius, sil, near, 30.0, kernel="numpy"), ref
         )
@@ -1041,9 +1049,9 @@ def test_logaddexp_rows_is_the_sequential_reduce():
     for _ in range(60):
         p, n = rng.integers(1, 9), rng.integers(0, 400)
         terms = rng.normal(size=(p, n)) * 30 - 20
-        terms[rng.random((p, n)) < rng.random()] = _LOG_TINY
+        terms[rng.random((p, n)) < rng.random()] = LOG_TINY
         terms[:, : n // 4] = terms[:1, : n // 4]  # equal terms
-        np.testing.assert_array_equal(_logaddexp_rows(terms), np.logaddexp.reduce(terms, axis=0))
+        np.testing.assert_array_equal(logaddexp_rows(terms), np.logaddexp.reduce(terms, axis=0))
 
 
 def distinct_loop(points, limit, most):
@@ -1086,7 +1094,7 @@ def test_dilate_square_is_binary_dilation():
     for _ in range(30):
         m = rng.random((3, int(rng.integers(1, 25)), int(rng.integers(1, 25)))) < rng.random()
         ref = ndimage.binary_dilation(m, structure=np.ones((1, 3, 3), bool))
-        np.testing.assert_array_equal(_dilate_square(m), ref)
+        np.testing.assert_array_equal(dilate_square(m), ref)
 
 
 @pytest.mark.parametrize("global_search", [False, True])
@@ -1094,7 +1102,7 @@ def test_grid_log_prior_equals_the_prior_of_the_mesh(global_search):
     rng = np.random.default_rng(9)
     tracker = RoughTracker(TrackConfig())
     tracker.shape = default_hand(60.0)
-    tracker._sigma = _sigmas(tracker.shape, tracker.config)
+    tracker._sigma = prior_sigmas(tracker.shape, tracker.config)
     tracker._global = global_search
     base = open_pose((150.0, 160.0))
     preds = []
@@ -1116,7 +1124,7 @@ def test_grid_log_prior_equals_the_prior_of_the_mesh(global_search):
     ref_lp, ref_gen = tracker._log_prior(mesh, preds, np.arange(5))
     np.testing.assert_array_equal(lp, ref_lp)
     np.testing.assert_array_equal(gen, ref_gen)
-    assert (lp > _LOG_TINY / 2).any() and (global_search or (lp <= _LOG_TINY / 2).any())
+    assert (lp > LOG_TINY / 2).any() and (global_search or (lp <= LOG_TINY / 2).any())
 
 
 def test_palm_and_finger_searches_do_not_depend_on_the_batch(monkeypatch):
@@ -1215,7 +1223,7 @@ def test_prediction_carries_no_velocity_for_a_finger_hidden_at_both_frames():
     cfg = TrackConfig()
     tracker = RoughTracker(cfg)
     tracker.shape = default_hand(60.0)
-    tracker._sigma = _sigmas(tracker.shape, cfg)
+    tracker._sigma = prior_sigmas(tracker.shape, cfg)
     h2_pose = open_pose((150.0, 160.0))
     h1_pose = h2_pose.copy()
     h1_pose[:5] += [1.0, -1.0, 0.02, 0.03, -0.02]
@@ -1274,7 +1282,7 @@ def test_rest_abduction_is_a_normal_prior_on_the_spread_of_fingers_two_to_five()
         cfg = TrackConfig(rest_abduction=sigma)
         tracker = RoughTracker(cfg)
         tracker.shape = default_hand(60.0)
-        tracker._sigma = _sigmas(tracker.shape, cfg)
+        tracker._sigma = prior_sigmas(tracker.shape, cfg)
         tracker._history = [(Hypothesis(poses[0], 1.0, None, {}, (0, 1, 2, 3, 4)),)]
         preds = tracker._predictions()
         prior[sigma], _ = tracker._log_prior(poses, preds, np.arange(25))

@@ -10,7 +10,7 @@ same arithmetic as :func:`artipose.ellipsoid.fuse_slab`, ``setmember._fuse_inter
 ``SetMemberConfig(kernel="numpy")`` runs them, and the tests check that both paths
 give the same regions to rounding (the kernels sum in a different order).
 
-Stage 1's :func:`artipose.rough.capsule_overhang` (the overhang of featureless fingers,
+Stage 1's :func:`artipose.partscore.capsule_overhang` (the overhang of featureless fingers,
 eq. 2.5, over sample lattices of G x 3 capsules) has its sums in :func:`capsule_sums`,
 without the (G, S, A, W) temporaries (``TrackConfig.kernel``).
 
@@ -419,7 +419,7 @@ def capsule_sums(
     along: int,
     across: int,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The overhang area and contact length of :func:`artipose.rough.capsule_overhang`.
+    """The overhang area and contact length of :func:`artipose.partscore.capsule_overhang`.
 
     ``start``, ``end`` (G, S, 2) segment ends (u, v); ``radius`` (S,) px; ``code``
     (H + 2, W + 2) the silhouette in bit 0 and the band around it in bit 1, with a border of

@@ -25,6 +25,11 @@ Additions (beyond the thesis, each documented where it is): the whole-hand agree
 velocity carried for a finger hidden at both frames it is measured from), a wider and
 then a global palm search when the best hand fits badly, and a beam that keeps every
 plausible lineage's best continuation.
+
+The pieces that are pure functions on arrays live in their own modules: the adaptive
+quantisation in :mod:`artipose.quantise`, the part scores and their likelihoods in
+:mod:`artipose.partscore`, the priors, posterior and stored tree in
+:mod:`artipose.beamtree`.
 """
 
 from __future__ import annotations
@@ -36,31 +41,42 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
 
 from . import kernels
+from .beamtree import (
+    LOG_TINY,
+    backtrack,
+    finger_log_prior,
+    logaddexp_rows,
+    posterior,
+    smooth_path,
+)
 from .hand import (
     POSE_SIZE,
     HandShape,
     default_hand,
     finger_chain,
-    finger_segments,
     hand_points,
     keypoints,
     open_pose,
-    palm_plate,
     palm_rotation,
     pose_limits,
 )
+from .partscore import (
+    capsule_overhang,
+    cell_likelihood,
+    dilate_square,
+    mean_length,
+    mean_overhang,
+    palm_overhang,
+    pull_back,
+    tip_axis_scores,
+)
 from .polish import PolishConfig, polish_pose
+from .quantise import prior_sigmas, quantisation_steps, value_grid, xp_stars
 from .render import (
-    _MARGIN32,
     Window,
-    _ambiguous,
-    _halfplane_spans,
     batch_window,
-    palm_halfplanes,
-    palm_window,
     render_masks,
     sample_mask,
 )
@@ -74,22 +90,9 @@ __all__ = [
     "reverse_index",
     "InitialisationError",
     "initialise",
-    "mean_overhang",
-    "tip_axis_scores",
-    "cell_likelihood",
-    "capsule_overhang",
-    "palm_overhang",
-    "area_rate",
-    "posterior",
-    "finger_log_prior",
-    "backtrack",
-    "smooth_path",
     "PackedMasks",
     "RoughTracker",
 ]
-
-_LOG_TINY = -1e30
-_BLOCK = 512  # candidates per block of the sample-point arrays of capsule_overhang
 
 
 class InitialisationError(ValueError):
@@ -303,732 +306,6 @@ class Track:
         if self.path_poses is not None and not np.isnan(self.path_poses[k, 0]):
             return self.path_poses[k]
         return h.pose
-
-
-# ---------------------------------------------------------------------------------------
-# Part scores (sec. 2.6) — pure functions on arrays
-# ---------------------------------------------------------------------------------------
-
-
-def _dilate_square(masks: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """3 x 3 binary dilation of each mask (N, H, W), outside = False: ``binary_dilation``
-    with a (1, 3, 3) block of ones, as a row pass and a column pass."""
-    rows = masks.copy()
-    rows[..., 1:] |= masks[..., :-1]
-    rows[..., :-1] |= masks[..., 1:]
-    out = rows.copy()
-    out[..., 1:, :] |= rows[..., :-1, :]
-    out[..., :-1, :] |= rows[..., 1:, :]
-    return out
-
-
-def _mean_length(
-    area: NDArray[np.float64], contact: NDArray[np.float64], c_scale: float
-) -> NDArray[np.float64]:
-    """Eq. 2.5's ratio ``area / (c_scale contact)``: 0 with no area, ``inf`` with area but
-    no contact."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(area > 0, area / (c_scale * contact), 0.0)
-
-
-def mean_overhang(
-    model: NDArray[np.bool_], silhouette: NDArray[np.bool_], c_scale: float, step: float = 1.0
-) -> NDArray[np.float64]:
-    """Mean overhang length ``x_p`` (eq. 2.5) of model silhouettes (N, H, W) on one input
-    silhouette (H, W) sampled on the same grid of spacing ``step`` px.
-
-    ``sum_i S_p(i)`` is the area of ``model & ~silhouette``; ``sum_i L_p(i)`` the number of
-    those pixels 4-adjacent to the silhouette (the regions' contact length). Only the sums
-    enter eq. 2.5, so the regions need not be labelled. No overhang gives 0; overhang with
-    no contact (a model apart from the silhouette) gives ``inf``.
-    """
-    outside = ~silhouette
-    near = outside & ndimage.binary_dilation(silhouette)
-    over = model & outside
-    area = over.sum(axis=(-2, -1)) * step * step
-    contact = (model & near).sum(axis=(-2, -1)) * step
-    return _mean_length(area, contact, c_scale)
-
-
-def _along(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Points at arc lengths ``s`` (G, M) along polylines ``points`` (G, J, 2)."""
-    seg = np.diff(points, axis=1)
-    seglen = np.linalg.norm(seg, axis=-1)  # (G, J-1)
-    cum = np.concatenate([np.zeros((len(points), 1)), np.cumsum(seglen, axis=1)], axis=1)
-    idx = (cum[:, None, 1:-1] <= s[..., None]).sum(-1)  # segment index (G, M)
-    g = np.arange(len(points))[:, None]
-    t = (s - cum[g, idx]) / np.maximum(seglen[g, idx], 1e-12)
-    t = np.clip(t, 0.0, 1.0)[..., None]
-    return points[g, idx] + t * seg[g, idx]
-
-
-def _along_one(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`_along` for one polyline ``points`` (J, 2) shared by all G rows of ``s``
-    (G, M): the same numbers, with the polyline's lengths computed once."""
-    seg = np.diff(points, axis=0)
-    seglen = np.linalg.norm(seg, axis=-1)  # (J-1,)
-    cum = np.concatenate([np.zeros(1), np.cumsum(seglen)])
-    # the number of interior cumulative lengths <= s (cum is non-decreasing)
-    idx = np.searchsorted(cum[1:-1], s, side="right")
-    t = (s - cum[idx]) / np.maximum(seglen[idx], 1e-12)
-    t = np.clip(t, 0.0, 1.0)[..., None]
-    return points[idx] + t * seg[idx]
-
-
-def tip_axis_scores(
-    joints: NDArray[np.float64],
-    feature: Protrusion,
-    c_scale: float,
-    radius: float = 0.0,
-    samples: int = 12,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """``x_ft`` (eq. 2.6) and ``x_fa`` (eq. 2.7) of finger candidates against one feature.
-
-    ``joints`` (G, 4, 2): projected base, two joints and tip of each candidate. The
-    feature's tip-side end is matched to the model's tip or either joint (fig. 2.19); the
-    model is shifted by that offset and the central axes are compared at equal arc length
-    from the matched point over the shorter of the two lengths. Returns ``x_ft`` and
-    ``x_fa`` in palm lengths for each of the 3 matches (G, 3) and the matched joint index
-    (3,) = (3, 2, 1).
-
-    The silhouette's extremity lies one finger ``radius`` (px) beyond the joint centre, so
-    the feature's tip-side end is pulled back by ``radius`` along its axis before matching.
-    """
-    g = len(joints)
-    if g > _BLOCK:  # rows are independent: blocks that stay in the cache
-        parts = [
-            tip_axis_scores(joints[k : k + _BLOCK], feature, c_scale, radius, samples)
-            for k in range(0, g, _BLOCK)
-        ]
-        return (
-            np.concatenate([x[0] for x in parts]),
-            np.concatenate([x[1] for x in parts]),
-            parts[0][2],
-        )
-    tip, axis_pts = _pull_back(feature, radius)
-    feat = axis_pts[None]  # (1, K, 2)
-    flen = float(np.linalg.norm(np.diff(axis_pts, axis=0), axis=1).sum())
-    x_ft = np.empty((g, 3))
-    x_fa = np.empty((g, 3))
-    matches = np.array([3, 2, 1])
-    for c, m in enumerate(matches):
-        offset = tip[None] - joints[:, m]
-        x_ft[:, c] = np.linalg.norm(offset, axis=1) / c_scale
-        model = joints[:, m::-1] + offset[:, None]  # from the matched point to the base
-        mlen = np.linalg.norm(np.diff(model, axis=1), axis=-1).sum(axis=1)
-        length = np.minimum(mlen, flen)
-        s = length[:, None] * np.linspace(0.0, 1.0, samples)[None]
-        pm = _along(model, s)
-        pf = _along_one(feat[0], s)
-        x_fa[:, c] = np.linalg.norm(pm - pf, axis=-1).mean(axis=1) / c_scale
-    return x_ft, x_fa, matches
-
-
-def _pull_back(
-    feature: Protrusion, radius: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The feature's tip moved ``radius`` px back along its axis, and the axis from there."""
-    axis = np.asarray(feature.axis, float)
-    tip = np.asarray(feature.tip, float)
-    if radius <= 0 or len(axis) < 2:
-        return tip, np.vstack([tip, axis]) if len(axis) < 2 else axis
-    d = np.linalg.norm(axis - tip, axis=1)
-    far = np.flatnonzero(d > radius)
-    if far.size == 0:
-        return axis[-1], axis[-1:].repeat(2, axis=0)
-    ref = axis[far[0]]
-    direction = (tip - ref) / max(float(np.linalg.norm(tip - ref)), 1e-9)
-    new_tip = tip - radius * direction
-    return new_tip, np.vstack([new_tip, axis[far]])
-
-
-def _lookup_code(silhouette: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArray[np.uint8]:
-    """(H + 2, W + 2): the silhouette (bit 0) and the band (bit 1), with one pixel of
-    neither around the image: a point off the image reads the border, as the in-image test
-    of a plain lookup gives."""
-    h, w = silhouette.shape
-    code = np.zeros((h + 2, w + 2), np.uint8)
-    code[1:-1, 1:-1] = silhouette | (near.astype(np.uint8) << 1)
-    return code
-
-
-def capsule_overhang(
-    start: NDArray[np.float64],
-    end: NDArray[np.float64],
-    radius: NDArray[np.float64],
-    silhouette: NDArray[np.bool_],
-    near: NDArray[np.bool_],
-    c_scale: float,
-    along: int = 16,
-    across: int = 7,
-    kernel: str = "auto",
-) -> NDArray[np.float64]:
-    """Mean overhang length (eq. 2.5) of chains of 2-D capsules, without a raster.
-
-    ``start``, ``end`` (G, S, 2) segment ends (u, v), ``radius`` (S,) px. Each capsule is
-    covered by an ``along x across`` lattice of sample points, each standing for its share
-    of the capsule's area (points that fall in the previous capsule of the chain are
-    dropped, so joints are not counted twice); the overhang area is the area of the points
-    outside ``silhouette``, the contact length the area of those on ``near`` (the one
-    pixel wide band outside the silhouette that touches it) divided by one pixel — the
-    sums eq. 2.5 needs, as :func:`mean_overhang` counts them on a pixel grid. ``kernel``:
-    "numpy" (the reference), "numba" or "auto" (:func:`artipose.kernels.capsule_sums`, the
-    same points and tests with the sums in another order, where Numba is installed).
-    """
-    if kernels.resolve(kernel):
-        code = _lookup_code(silhouette, near)
-        area, contact = kernels.capsule_sums(
-            np.ascontiguousarray(start, dtype=float), np.ascontiguousarray(end, dtype=float),
-            np.ascontiguousarray(radius, dtype=float), code, along, across,
-        )  # fmt: skip
-        return _mean_length(area, contact, c_scale)
-    if len(start) > _BLOCK:  # rows are independent: blocks that stay in the cache
-        return np.concatenate(
-            [
-                capsule_overhang(
-                    start[k : k + _BLOCK],
-                    end[k : k + _BLOCK],
-                    radius,
-                    silhouette,
-                    near,
-                    c_scale,
-                    along,
-                    across,
-                    "numpy",
-                )
-                for k in range(0, len(start), _BLOCK)
-            ]
-        )
-    g, n_seg = start.shape[:2]
-    d = end - start
-    length = np.linalg.norm(d, axis=-1)  # (G, S)
-    unit = d / np.maximum(length, 1e-9)[..., None]
-    r = np.asarray(radius, float)[None, :]
-    ext = length + 2 * r
-    sa = (np.arange(along) + 0.5) / along  # (A,)
-    sw = ((np.arange(across) + 0.5) / across) * 2 - 1  # (W,)
-    pos = -r[..., None] + ext[..., None] * sa  # (G, S, A) along the axis from start
-    off = r[..., None] * sw  # (1, S, W)
-    # the lattice points (G, S, A, W), one coordinate at a time; normal = (-unit_v, unit_u)
-    pos4, off4 = pos[..., None], off[:, :, None, :]
-    pu = (start[..., 0, None, None] + unit[..., 0, None, None] * pos4) + (
-        -unit[..., 1, None, None]
-    ) * off4
-    pv = (start[..., 1, None, None] + unit[..., 1, None, None] * pos4) + (
-        unit[..., 0, None, None] * off4
-    )
-    weight = (ext / along)[..., None, None] * (2 * r / across)[..., None, None]
-    # inside this capsule's stadium
-    t = np.clip(pos, 0.0, length[..., None])
-    axial = pos - t  # distance beyond the segment's ends along the axis
-    inside = axial[..., None] ** 2 + off4**2 <= (r**2)[..., None, None]
-    # not inside the previous capsule of the chain
-    if n_seg > 1:
-        prev_a, prev_b = start[:, :-1], end[:, :-1]
-        ab = prev_b - prev_a
-        len2 = np.maximum((ab**2).sum(-1), 1e-12)[:, :, None, None]
-        abu, abv = ab[..., 0, None, None], ab[..., 1, None, None]
-        ru = pu[:, 1:] - prev_a[..., 0, None, None]
-        rv = pv[:, 1:] - prev_a[..., 1, None, None]
-        tt = np.clip((ru * abu + rv * abv) / len2, 0.0, 1.0)
-        eu = ru - tt * abu
-        ev = rv - tt * abv
-        dup = eu**2 + ev**2 <= (r[:, :-1] ** 2)[..., None, None]
-        inside[:, 1:] &= ~dup
-    h, w = silhouette.shape
-    code = _lookup_code(silhouette, near)
-    # nearest pixel, clipped to the border (in float: the values are whole numbers)
-    col = np.clip(np.rint(pu), -1.0, w) + 1.0
-    row = np.clip(np.rint(pv), -1.0, h) + 1.0
-    seen = code.ravel()[(row * (w + 2) + col).astype(np.intp)]
-    out = inside & ((seen & 1) == 0)
-    touch = inside & ((seen & 2) != 0)
-    wts = np.broadcast_to(weight, inside.shape)
-    area = np.where(out, wts, 0.0).sum(axis=(1, 2, 3))
-    contact = np.where(touch, wts, 0.0).sum(axis=(1, 2, 3))
-    return _mean_length(area, contact, c_scale)
-
-
-def palm_overhang(
-    shape: HandShape, poses: NDArray[np.float64], mask: NDArray[np.bool_], step: float
-) -> NDArray[np.float64]:
-    """Mean overhang length ``x_p`` (eq. 2.5) of the palm plates of candidates (N, 25).
-
-    The same numbers as :func:`mean_overhang` on :func:`~artipose.render.render_masks`
-    (palm only) at spacing ``step``, with the plate's half-planes tested in float32 at the
-    grid points outside the silhouette, the only ones that can overhang. The test is
-    evaluated only where its outcome is not already known from the plate's span in each
-    pixel row (:func:`~artipose.render._halfplane_spans`); inside the spans the points are
-    counted from running sums along the rows. The grid is that of
-    :func:`~artipose.render.batch_window`, cut to the plates
-    (:func:`~artipose.render.palm_window`): a plate's points and their neighbours lie
-    well inside either window.
-    """
-    win = palm_window(shape, poses, step=step)
-    sil = sample_mask(mask, win)
-    outside = ~sil
-    near = ndimage.binary_dilation(sil) & outside
-    u, v = win.points()
-    pu, pv = u.astype(np.float32), v.astype(np.float32)
-    normals, offsets = palm_halfplanes(shape, poses)
-    normals = normals.astype(np.float32)
-    tol = np.float32(1e-9 * shape.palm_length)
-    bounds = (offsets + tol).astype(np.float32)  # (N, M)
-    lo_in, hi_in, lo_out, hi_out = _halfplane_spans(
-        normals[..., 0].astype(float),
-        normals[..., 1].astype(float),
-        bounds.astype(float),
-        pu.astype(float),
-        pv.astype(float),
-        _MARGIN32,
-    )
-    h = len(v)
-    rows = np.arange(h)[None]
-    area = np.zeros(len(poses), np.intp)
-    contact = np.zeros(len(poses), np.intp)
-    inner = lo_in <= hi_in
-    for flags, total in ((outside, area), (near, contact)):
-        run = np.zeros((h, len(u) + 1), np.intp)
-        np.cumsum(flags, axis=1, out=run[:, 1:])
-        total += np.where(inner, run[rows, hi_in + 1] - run[rows, lo_in], 0).sum(axis=1)
-    key, col = _ambiguous(lo_in, hi_in, lo_out, hi_out)
-    n, row = np.divmod(key, h)
-    keep = outside[row, col]
-    n, row, col = n[keep], row[keep], col[keep]
-    if n.size:
-        ok = np.ones(n.size, bool)
-        for m in range(normals.shape[1]):
-            ok &= normals[n, m, 0] * pu[col] + normals[n, m, 1] * pv[row] <= bounds[n, m]
-        area += np.bincount(n[ok], minlength=len(poses))
-        contact += np.bincount(n[ok & near[row, col]], minlength=len(poses))
-    return _mean_length(area * step * step, contact * step, shape.palm_length)
-
-
-def _palm_overhang_dense(
-    shape: HandShape, poses: NDArray[np.float64], mask: NDArray[np.bool_], step: float
-) -> NDArray[np.float64]:
-    """:func:`palm_overhang` by testing every grid point outside the silhouette (the
-    reference the span evaluation must equal)."""
-    win = batch_window(shape, poses, step=step)
-    sil = sample_mask(mask, win)
-    near = ndimage.binary_dilation(sil) & ~sil
-    rows, cols = np.nonzero(~sil)
-    u, v = win.points()
-    pu, pv = u[cols].astype(np.float32), v[rows].astype(np.float32)
-    is_near = near[rows, cols]
-    normals, offsets = palm_halfplanes(shape, poses)
-    normals = normals.astype(np.float32)
-    tol = np.float32(1e-9 * shape.palm_length)
-    inside = np.ones((len(poses), len(pu)), bool)
-    for m in range(normals.shape[1]):
-        inside &= normals[:, m, 0, None] * pu[None] + normals[:, m, 1, None] * pv[None] <= (
-            offsets[:, m, None] + tol
-        ).astype(np.float32)
-    area = inside.sum(axis=1) * step * step
-    contact = (inside & is_near[None]).sum(axis=1) * step
-    return _mean_length(area, contact, shape.palm_length)
-
-
-def cell_likelihood(
-    x: NDArray[np.float64], x_star: NDArray[np.float64], sigma: float
-) -> NDArray[np.float64]:
-    """Log of eq. 2.9: ``N(x; x*(theta), sigma^2)`` (eq. 2.8) averaged over samples of the
-    quantisation cell. ``x`` (...,), ``x_star`` (..., S) the ideal scores at S points of
-    the cell; returns (...,) log densities."""
-    z = (np.asarray(x)[..., None] - x_star) / sigma
-    logs = -0.5 * z * z - np.log(sigma * np.sqrt(2 * np.pi))
-    top = logs.max(axis=-1, keepdims=True)
-    top = np.where(np.isfinite(top), top, 0.0)
-    return np.log(np.exp(logs - top).mean(axis=-1)) + top[..., 0]
-
-
-def area_rate(
-    points: NDArray[np.float64],
-    normals: NDArray[np.float64],
-    ds: NDArray[np.float64],
-    axis: NDArray[np.float64],
-    centre: NDArray[np.float64],
-) -> float:
-    """``D`` of eq. 2.3: the rate of change of the projected area (px^2/rad) when the part
-    whose projected contour is sampled at 3-D ``points`` (M, 3), with 2-D outward
-    ``normals`` (M, 2) and arc elements ``ds`` (M,), turns about the unit ``axis`` through
-    ``centre``: ``D = sum |[axis x (r - c)]_xy . n| ds``."""
-    vel = np.cross(axis, points - centre)[:, :2]
-    return float(np.abs((vel * normals).sum(axis=1)) @ ds)
-
-
-def finger_log_prior(
-    angles: NDArray[np.float64],
-    predicted: NDArray[np.float64],
-    sigma: NDArray[np.float64],
-    neighbourhood: float,
-    surprise: float,
-) -> NDArray[np.float64]:
-    """Log prior of one finger's angles (G, 4): eq. 2.12 — ``N(predicted, sigma^2)`` inside
-    the neighbourhood ``|z| <= neighbourhood``, zero outside — mixed with weight
-    ``surprise`` of a flat component over the joint range (beyond the thesis: motion that
-    breaks the linear prediction, as a finger folding within two frames, keeps a small
-    prior instead of none). Unnormalised: the Gaussian's peak is 1 and the flat part is
-    ``surprise`` everywhere."""
-    z = (angles - predicted) / sigma
-    inside = np.all(np.abs(z) <= neighbourhood + 1e-9, axis=1)
-    gauss = np.where(inside, np.log1p(-surprise) - 0.5 * (z * z).sum(axis=1), _LOG_TINY)
-    if surprise == 0:  # the thesis' prior: logaddexp(gauss, log 0) is gauss
-        return gauss
-    return np.logaddexp(gauss, np.log(surprise))
-
-
-def _logaddexp_rows(terms: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``np.logaddexp.reduce(terms, axis=0)`` for terms (P, N) that are either ``_LOG_TINY``
-    or far above it: the same sequence of ``logaddexp`` down the rows, evaluated only where
-    both operands are above ``_LOG_TINY`` (elsewhere ``logaddexp`` returns the larger one
-    exactly: ``exp`` of the difference is 0)."""
-    live = terms > _LOG_TINY / 2
-    acc = terms[0].copy()
-    acc_live = live[0].copy()
-    for t, t_live in zip(terms[1:], live[1:], strict=True):
-        both = np.flatnonzero(acc_live & t_live)
-        merged = np.logaddexp(acc[both], t[both])
-        np.maximum(acc, t, out=acc)
-        acc[both] = merged
-        acc_live |= t_live
-    return acc
-
-
-def posterior(log_prior: NDArray[np.float64], log_lik: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Eq. 2.11: ``P_b prod p(x_n|theta_j)`` normalised over the candidates (log inputs)."""
-    a = np.asarray(log_prior, float) + np.asarray(log_lik, float)
-    if a.size == 0:
-        return a
-    top = a.max()
-    if not np.isfinite(top):
-        return np.full_like(a, 1.0 / a.size)
-    w = np.exp(a - top)
-    return w / w.sum()
-
-
-def backtrack(parents: Sequence[Sequence[int | None]], last: int) -> list[int]:
-    """Follow parent pointers back from hypothesis ``last`` of the final frame (fig. 2.30).
-
-    ``parents[k][j]`` is the parent of hypothesis ``j`` at frame ``k``: an index into the
-    most recent earlier frame that has hypotheses (frames without any — no hand, unreadable
-    — are skipped), or None where a track (re)starts. Before a restart the path goes on
-    from that segment's best final hypothesis (index 0). Returns one index per frame, -1
-    for frames with no hypothesis.
-    """
-    path = [-1] * len(parents)
-    j: int | None = last
-    for k in range(len(parents) - 1, -1, -1):
-        if not parents[k]:
-            continue
-        if j is None or not 0 <= j < len(parents[k]):
-            j = 0
-        path[k] = j
-        j = parents[k][j]
-    return path
-
-
-PATH_ANGLES = slice(2, 5)  # the palm's phi, psi, chi: averaged as angles (wrapped)
-
-
-def smooth_path(
-    poses: NDArray[np.float64], joined: NDArray[np.bool_], weight: float
-) -> NDArray[np.float64]:
-    """The path's poses averaged over neighbouring frames (beyond the thesis).
-
-    ``poses`` (T, 25), NaN rows where the path has no pose; ``joined`` (T,) whether
-    frame ``k``'s pose continues from frame ``k - 1``'s (False at a (re)start and after a
-    frame without a pose). Each pose becomes the weighted mean of itself (weight 1) and
-    of the joined neighbours either side (``weight`` each): with both, the kernel
-    ``(w, 1, w) / (1 + 2w)``. The palm angles (``phi, psi, chi``) are averaged by their
-    differences wrapped to ``(-pi, pi]``; a mean of poses within the joint ranges stays
-    within them. ``weight`` 0 returns a copy. Backtracking (fig. 2.30) picks one
-    hypothesis a frame, each one polished to its own frame; averaging three frames of a
-    smooth motion takes out part of each frame's independent error.
-    """
-    poses = np.asarray(poses, dtype=float)
-    joined = np.asarray(joined, dtype=bool)
-    if poses.ndim != 2 or joined.shape != (len(poses),):
-        raise ValueError(
-            f"expected poses (T, D) and joined (T,), got {poses.shape} and {joined.shape}"
-        )
-    if not weight >= 0:
-        raise ValueError(f"weight must be >= 0, not {weight!r}")
-    out = poses.copy()
-    if weight == 0 or len(poses) < 2:
-        return out
-    ok = ~np.isnan(poses).any(axis=1)
-    link = joined[1:] & ok[1:] & ok[:-1]  # (T-1,) frames k and k+1 are neighbours
-    diff = np.zeros((2, *poses.shape))  # neighbour - own pose: before (0), after (1)
-    w = np.zeros((2, len(poses)))
-    step = np.where(link[:, None], poses[:-1] - poses[1:], 0.0)
-    step[:, PATH_ANGLES] = (step[:, PATH_ANGLES] + np.pi) % (2 * np.pi) - np.pi
-    diff[0, 1:] = step
-    diff[1, :-1] = -step
-    w[0, 1:] = weight * link
-    w[1, :-1] = weight * link
-    shift = (w[..., None] * diff).sum(axis=0) / (1.0 + w.sum(axis=0))[:, None]
-    out[ok] += shift[ok]
-    return out
-
-
-# ---------------------------------------------------------------------------------------
-# Geometry helpers for the search
-# ---------------------------------------------------------------------------------------
-
-
-def _palm_contour(shape: HandShape, pose: NDArray[np.float64]):
-    """3-D points, 2-D outward normals and arc elements sampling the projected palm."""
-    verts = palm_plate(shape, pose[None])[0].reshape(-1, 3)
-    try:
-        hull = ConvexHull(verts[:, :2])
-        order = hull.vertices
-    except QhullError:
-        order = np.arange(len(verts))
-    ring = verts[order]
-    a, b = ring, np.roll(ring, -1, axis=0)
-    t = (np.arange(4) + 0.5) / 4
-    pts = (a[:, None] * (1 - t[:, None]) + b[:, None] * t[:, None]).reshape(-1, 3)
-    edge = (b - a)[:, :2]
-    length = np.linalg.norm(edge, axis=1)
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.maximum(length, 1e-12)[:, None]
-    centre = ring[:, :2].mean(axis=0)
-    flip = ((a[:, :2] - centre) * normal).sum(axis=1) < 0
-    normal[flip] *= -1
-    return pts, np.repeat(normal, 4, axis=0), np.repeat(length / 4, 4)
-
-
-def _finger_contour(
-    shape: HandShape,
-    pose: NDArray[np.float64],
-    finger: int,
-    first: int,
-    segments: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None,
-):
-    """Contour samples of the phalanges ``first..2`` of ``finger`` (two sides of each
-    capsule); ``segments`` is :func:`~artipose.hand.finger_segments` of ``pose`` when the
-    caller has it already."""
-    start, end, radius = segments if segments is not None else finger_segments(shape, pose[None])
-    pts, nrm, ds = [], [], []
-    for s in range(first, 3):
-        i = 3 * finger + s
-        a, b = start[0, i], end[0, i]
-        d = (b - a)[:2]
-        length = float(np.linalg.norm(d))
-        if length < 1e-9:
-            continue
-        d = d / length
-        n = np.array([d[1], -d[0]])
-        t = (np.arange(5) + 0.5) / 5
-        axis_pts = a[None] + t[:, None] * (b - a)[None]
-        for sign in (1.0, -1.0):
-            off = np.zeros(3)
-            off[:2] = sign * radius[i] * n
-            pts.append(axis_pts + off)
-            nrm.append(np.tile(sign * n, (5, 1)))
-            ds.append(np.full(5, length / 5))
-    if not pts:
-        return np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0)
-    return np.concatenate(pts), np.concatenate(nrm), np.concatenate(ds)
-
-
-def _finger_axes(shape: HandShape, pose: NDArray[np.float64], finger: int):
-    """Flexion axis and joint positions (camera frame) of one finger, for eq. 2.3."""
-    pts = hand_points(shape, pose)[finger]  # (4, 3)
-    rot = palm_rotation(pose[2:5])
-    frame = rot @ shape.finger_frames[finger]
-    if shape.side == "left":
-        frame = rot @ (np.diag([-1.0, 1.0, 1.0]) @ shape.finger_frames[finger])
-    return frame, pts
-
-
-def _clamp_steps(steps: NDArray[np.float64], cfg: TrackConfig) -> NDArray[np.float64]:
-    """The quantisation steps (25,) of eq. 2.3 held within ``[min_step, max_step]``
-    (fingers) and ``[min_palm_step, max_palm_step]`` (the palm's orientation)."""
-    upper = np.r_[np.inf, np.inf, np.full(3, cfg.max_palm_step), np.full(20, cfg.max_step)]
-    lower = np.r_[0.0, 0.0, np.full(3, cfg.min_palm_step), np.full(20, cfg.min_step)]
-    return np.clip(steps, lower, upper)
-
-
-def _steps(shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig) -> NDArray[np.float64]:
-    """Adaptive quantisation steps (25,) at ``pose`` (eq. 2.3): ``S_c / D`` capped.
-
-    The rates ``D`` are :func:`area_rate` of the palm's and the fingers' contours
-    (:func:`_palm_contour`, :func:`_finger_contour`) about each parameter's axis; the
-    contour points' velocities are computed for all fingers and axes at once, with the same
-    arithmetic, and each rate's final dot product is taken per contour as
-    :func:`area_rate` takes it.
-    """
-    c = shape.palm_length
-    s_c = cfg.area_step * c * c
-    steps = np.full(POSE_SIZE, cfg.max_step)
-    steps[:2] = cfg.translation_step * c
-    pts, nrm, ds = _palm_contour(shape, pose)
-    joints = hand_points(shape, pose[None])[0]  # (5, 4, 3)
-    fp, fn, fd, seg_of = _finger_contours(shape, joints)
-    rot = palm_rotation(pose[2:5])
-    wrist = np.array([pose[0], pose[1], 0.0])
-    frames = [rot @ shape.finger_frames[f] for f in range(5)]
-    if shape.side == "left":
-        frames = [rot @ (np.diag([-1.0, 1.0, 1.0]) @ shape.finger_frames[f]) for f in range(5)]
-    # every (axis, centre) a finger contour turns about: the palm's three axes about the
-    # wrist, the finger's flexion axis about each of its joints, its abduction axis
-    axes = np.empty((5, 7, 3))
-    centres = np.empty((5, 7, 3))
-    axes[:, 0], axes[:, 1], axes[:, 2] = np.array([0.0, 0.0, 1.0]), rot[:, 1], rot[:, 0]
-    centres[:, :3] = wrist
-    for f in range(5):
-        axes[f, 3:6] = frames[f][:, 0]
-        centres[f, 3:6] = joints[f, :3]
-        axes[f, 6] = frames[f][:, 2]
-        centres[f, 6] = joints[f, 0]
-    speed = _normal_speed(fp[:, None], fn[:, None], axes[:, :, None], centres[:, :, None])
-    palm_speed = _normal_speed(pts[None], nrm[None], axes[0, :3, None], centres[0, :3, None])
-
-    def rate(values: NDArray[np.float64], lengths: NDArray[np.float64]) -> float:
-        return float(values.copy() @ lengths.copy())
-
-    for k in range(3):
-        d = rate(palm_speed[k], ds)
-        # the fingers turn with the palm: add their contour's rate
-        for f in range(5):
-            d += rate(speed[f, k][seg_of[f] >= 0], fd[f][seg_of[f] >= 0])
-        steps[2 + k] = s_c / max(d, 1e-9)
-    for f in range(5):
-        d_flex = 0.0
-        for j in range(3):
-            part = seg_of[f] >= j
-            d_flex += rate(speed[f, 3 + j][part], fd[f][part])
-        whole = seg_of[f] >= 0
-        d_abd = rate(speed[f, 6][whole], fd[f][whole])
-        base = 5 + 4 * f
-        steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
-        steps[base + 1] = s_c / max(d_abd, 1e-9)
-    return _clamp_steps(steps, cfg)
-
-
-def _normal_speed(
-    points: NDArray[np.float64],
-    normals: NDArray[np.float64],
-    axis: NDArray[np.float64],
-    centre: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """``|[axis x (r - c)]_xy . n|`` of :func:`area_rate` for broadcast points (..., 3),
-    normals (..., 2), axes and centres (..., 3)."""
-    r = points - centre
-    vx = axis[..., 1] * r[..., 2] - axis[..., 2] * r[..., 1]
-    vy = axis[..., 2] * r[..., 0] - axis[..., 0] * r[..., 2]
-    return np.abs(vx * normals[..., 0] + vy * normals[..., 1])
-
-
-def _finger_contours(
-    shape: HandShape, joints: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """:func:`_finger_contour` of every finger from its first phalanx, for the joints
-    (5, 4, 3) of one pose: points (5, 30, 3), normals (5, 30, 2), arc elements (5, 30) and
-    the phalanx of each point (5, 30), -1 where the phalanx is degenerate (no points in
-    :func:`_finger_contour`). Point order: per phalanx, its 5 points on one side, then the
-    other's."""
-    a, b = joints[:, :3], joints[:, 1:]  # (5, 3, 3)
-    d = (b - a)[..., :2]
-    # np.linalg.norm per phalanx, as _finger_contour takes it (its rounding differs from
-    # the elementwise formula's)
-    length = np.array([np.linalg.norm(x) for x in d.reshape(15, 2)]).reshape(5, 3)
-    unit = d / np.where(length < 1e-9, 1.0, length)[..., None]
-    n = np.stack([unit[..., 1], -unit[..., 0]], axis=-1)
-    t = (np.arange(5) + 0.5) / 5
-    axis_pts = a[:, :, None] + t[:, None] * (b - a)[:, :, None]  # (5, 3, 5, 3)
-    sign = np.array([1.0, -1.0])
-    off = np.zeros((5, 3, 2, 3))
-    off[..., :2] = (sign[:, None] * shape.radii[..., None, None]) * n[:, :, None]
-    pts = axis_pts[:, :, None] + off[:, :, :, None]  # (5, 3, 2, 5, 3)
-    nrm = np.broadcast_to((sign[:, None] * n[:, :, None])[:, :, :, None], (5, 3, 2, 5, 2))
-    ds = np.broadcast_to((length / 5)[..., None, None], (5, 3, 2, 5))
-    seg = np.broadcast_to(np.arange(3)[:, None, None], (5, 3, 2, 5))
-    seg = np.where((length < 1e-9)[..., None, None], -1, seg)
-    return (
-        pts.reshape(5, 30, 3),
-        nrm.reshape(5, 30, 2),
-        ds.reshape(5, 30),
-        seg.reshape(5, 30),
-    )
-
-
-def _steps_reference(
-    shape: HandShape, pose: NDArray[np.float64], cfg: TrackConfig
-) -> NDArray[np.float64]:
-    """:func:`_steps` one contour and one :func:`area_rate` at a time (the reference the
-    batched computation must equal)."""
-    c = shape.palm_length
-    s_c = cfg.area_step * c * c
-    steps = np.full(POSE_SIZE, cfg.max_step)
-    steps[:2] = cfg.translation_step * c
-    pts, nrm, ds = _palm_contour(shape, pose)
-    segs = finger_segments(shape, pose[None])
-    contours = [_finger_contour(shape, pose, f, 0, segs) for f in range(5)]
-    rot = palm_rotation(pose[2:5])
-    wrist = np.array([pose[0], pose[1], 0.0])
-    for k, axis in enumerate((np.array([0.0, 0.0, 1.0]), rot[:, 1], rot[:, 0])):
-        d = area_rate(pts, nrm, ds, axis, wrist)
-        # the fingers turn with the palm: add their contour's rate
-        for f in range(5):
-            fp, fn, fd = contours[f]
-            d += area_rate(fp, fn, fd, axis, wrist)
-        steps[2 + k] = s_c / max(d, 1e-9)
-    for f in range(5):
-        frame, joints = _finger_axes(shape, pose, f)
-        d_flex = 0.0
-        for j in range(3):
-            fp, fn, fd = _finger_contour(shape, pose, f, j, segs)
-            d_flex += area_rate(fp, fn, fd, frame[:, 0], joints[j])
-        fp, fn, fd = contours[f]
-        d_abd = area_rate(fp, fn, fd, frame[:, 2], joints[0])
-        base = 5 + 4 * f
-        steps[base] = steps[base + 2] = steps[base + 3] = s_c / max(d_flex, 1e-9)
-        steps[base + 1] = s_c / max(d_abd, 1e-9)
-    return _clamp_steps(steps, cfg)
-
-
-def _sigmas(shape: HandShape, cfg: TrackConfig) -> NDArray[np.float64]:
-    """Per-parameter standard deviations of Lambda_t (25,)."""
-    s = np.empty(POSE_SIZE)
-    s[:2] = cfg.sigma_wrist * shape.palm_length
-    s[2:5] = cfg.sigma_palm
-    for f in range(5):
-        b = 5 + 4 * f
-        if f == 0:
-            s[b], s[b + 1], s[b + 2], s[b + 3] = (
-                cfg.sigma_thumb[0],
-                cfg.sigma_thumb[1],
-                cfg.sigma_thumb[2],
-                cfg.sigma_thumb[2],
-            )
-        else:
-            s[b], s[b + 1], s[b + 2], s[b + 3] = (
-                cfg.sigma_flex,
-                cfg.sigma_abd,
-                cfg.sigma_flex,
-                cfg.sigma_flex,
-            )
-    return s
-
-
-def _xp_stars(cfg: TrackConfig) -> NDArray[np.float64]:
-    """Ideal palm overhang ``x_p*`` across a quantisation cell (eq. 2.8; see the module
-    docstring): linear from 0 to a quarter of ``S_c / C^2``."""
-    return np.linspace(0.0, cfg.area_step / 4, 5)
-
-
-def _grid(centre: float, step: float, half_width: float, lo: float, hi: float, most: int = 9):
-    """Values ``centre + k step`` within ``half_width`` and the limits; the step grows when
-    more than ``most`` values would be needed."""
-    step = max(step, 2 * half_width / max(most - 1, 1))
-    k = int(np.floor(half_width / step + 1e-9))
-    vals = centre + step * np.arange(-k, k + 1)
-    vals = vals[(vals >= lo) & (vals <= hi)]
-    if vals.size == 0:
-        vals = np.array([np.clip(centre, lo, hi)])
-    return vals
 
 
 # ---------------------------------------------------------------------------------------
@@ -1272,7 +549,9 @@ class RoughTracker:
         self._sil_points_step: float | None = None
         self._sil_points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._axis_ratio: float | None = None  # _palm_axis_ratio of the base hand, once
-        self._steps_memo: dict[bytes, NDArray[np.float64]] = {}  # _steps per pose, per frame
+        self._steps_memo: dict[
+            bytes, NDArray[np.float64]
+        ] = {}  # quantisation_steps per pose, per frame
         # per frame: reach test and x_p per palm pose, finger search per palm (see _hands)
         self._palm_memo: dict[bytes, tuple[bool, float]] = {}
         self._hand_memo: dict[bytes, tuple[list, set[tuple[int, int]], NDArray[np.int64]]] = {}
@@ -1363,7 +642,7 @@ class RoughTracker:
         if not hypotheses:
             raise ValueError("resume needs at least one hypothesis")
         self.shape = shape
-        self._sigma = _sigmas(shape, self.config)
+        self._sigma = prior_sigmas(shape, self.config)
         self._history = [tuple(replace(h, parent=None) for h in hypotheses)]
         self._last_wrist = None if wrist is None else np.asarray(wrist, float)
 
@@ -1470,7 +749,7 @@ class RoughTracker:
             return self._record(res)
         if self.shape is None:
             self.shape = shape
-            self._sigma = _sigmas(shape, self.config)
+            self._sigma = prior_sigmas(shape, self.config)
         hyp = Hypothesis(pose, 1.0, None, {}, assignment)
         # refine the initial pose with one search around it (no motion yet)
         self._history = [(hyp,)]
@@ -1574,11 +853,11 @@ class RoughTracker:
                 z = (cols[j] - p.pose[k]) / sig[k]
                 inside &= np.abs(z) <= vlim + 1e-9
                 ssq = z * z if j == 0 else ssq + z * z
-            t = np.where(inside, p.log_pf - 0.5 * ssq, _LOG_TINY)
+            t = np.where(inside, p.log_pf - 0.5 * ssq, LOG_TINY)
             if self._global and self.config.palm_surprise > 0 and len(palm):
                 # only once the prediction has failed twice (see _search)
                 s_p = self.config.palm_surprise
-                g = np.where(inside, np.log1p(-s_p) - 0.5 * ssq, _LOG_TINY)
+                g = np.where(inside, np.log1p(-s_p) - 0.5 * ssq, LOG_TINY)
                 t = p.log_pf + np.logaddexp(g, np.log(s_p))
             for b in fingers:
                 t = t + finger_log_prior(
@@ -1587,7 +866,7 @@ class RoughTracker:
             terms[i] = t
         for b in fingers:
             terms += self._rest_log_prior(blocks[b], b)
-        return _logaddexp_rows(terms), np.argmax(terms, axis=0)
+        return logaddexp_rows(terms), np.argmax(terms, axis=0)
 
     def _rest_log_prior(self, block: NDArray[np.float64], b: int) -> NDArray[np.float64]:
         """(N,) the static log prior of the finger angles ``block`` (N, 4) whose first
@@ -1615,7 +894,7 @@ class RoughTracker:
                     (np.abs((x - p.pose[k]) / sig[k]) <= vlim + 1e-9).any()
                     for k, x in enumerate(axes)
                 ):  # no point of this grid inside the prediction's neighbourhood
-                    terms[i, start : start + size] = _LOG_TINY
+                    terms[i, start : start + size] = LOG_TINY
                     start += size
                     continue
                 inside = np.ones((1,) * 5, bool)
@@ -1626,7 +905,7 @@ class RoughTracker:
                     ssq = z * z if k == 0 else ssq + z * z
                 inside, ssq = np.broadcast_arrays(inside, ssq)
                 if self._global and self.config.palm_surprise > 0:
-                    # logaddexp(_LOG_TINY, log s_p) is log s_p exactly: the mixture is
+                    # logaddexp(LOG_TINY, log s_p) is log s_p exactly: the mixture is
                     # evaluated only inside the neighbourhood
                     s_p = self.config.palm_surprise
                     log_s = np.log(s_p)
@@ -1634,10 +913,10 @@ class RoughTracker:
                     mix[inside] = np.logaddexp(np.log1p(-s_p) - 0.5 * ssq[inside], log_s)
                     t = p.log_pf + mix
                 else:
-                    t = np.where(inside, p.log_pf - 0.5 * ssq, _LOG_TINY)
+                    t = np.where(inside, p.log_pf - 0.5 * ssq, LOG_TINY)
                 terms[i, start : start + size] = t.reshape(-1)
                 start += size
-        return _logaddexp_rows(terms), np.argmax(terms, axis=0)
+        return logaddexp_rows(terms), np.argmax(terms, axis=0)
 
     def _search(self, feats: Features, mask: NDArray[np.bool_], restart: bool = False):
         """One frame's search. When even the best hand explains the silhouette poorly (the
@@ -1707,7 +986,7 @@ class RoughTracker:
                     half = cfg.neighbourhood * self._sigma[k]
                     if k < 2:
                         half = min(half, cfg.translation_steps * steps[k])  # around the anchor
-                    axes.append(_grid(centre[k], steps[k], half, *self._limits[k]))
+                    axes.append(value_grid(centre[k], steps[k], half, *self._limits[k]))
                 grid_axes.append(axes)
                 grid_pred.append(i)
         # The palm candidates: the 'ij' meshes of these axes, one per prediction (two where
@@ -1715,7 +994,7 @@ class RoughTracker:
         # grid point with the finger angles of the prediction whose grid it is on; grid
         # points and poses are made only for the palms visited.
         lp_palm, gen = self._grid_log_prior(grid_axes, preds)
-        keep = np.flatnonzero(lp_palm > _LOG_TINY / 2)
+        keep = np.flatnonzero(lp_palm > LOG_TINY / 2)
         lp_palm = lp_palm[keep]
         order = np.argsort(-lp_palm)
         n_palms = len(order)
@@ -1740,7 +1019,7 @@ class RoughTracker:
         # its value at x_p = 0, so once the prior of the next chunk plus that bound falls
         # below the good_palms-th best score found, no later palm can enter the ranking:
         # the search stops there (or at max_palms, or at the prior floor).
-        stars = _xp_stars(cfg)
+        stars = xp_stars(cfg)
         bound = float(cell_likelihood(np.array(0.0), stars, cfg.sigma_xp))
         good: list[tuple[NDArray[np.float64], float, float, int, float]] = []
         start = 0
@@ -1845,7 +1124,7 @@ class RoughTracker:
         kps = keypoints(shape, poses)[..., :2]
         parents = np.array(
             [
-                preds[gi[i]].parent if lp[i] > _LOG_TINY / 2 else hands[i][4]
+                preds[gi[i]].parent if lp[i] > LOG_TINY / 2 else hands[i][4]
                 for i in range(len(hands))
             ]
         )
@@ -1936,9 +1215,9 @@ class RoughTracker:
         ) >= 0
         covered = (sil[None] & model & hand_side).sum(axis=(1, 2))
         area = (side_all.sum(axis=1) - covered) * step * step
-        near = _dilate_square(model) & ~model
+        near = dilate_square(model) & ~model
         contact = (missing & near).sum(axis=(1, 2)) * step
-        xu = _mean_length(area, np.maximum(contact, step), shape.palm_length)
+        xu = mean_length(area, np.maximum(contact, step), shape.palm_length)
         return np.where(np.isfinite(xh), xh, 1e3), xu
 
     def _silhouette_points(
@@ -1986,19 +1265,23 @@ class RoughTracker:
         for p_i, g in enumerate(gen):
             pred, steps = preds[g].pose, steps_by_pred[g]
             if f == 0:
-                g1 = _grid(pred[b], steps[b], cfg.neighbourhood * sig[b], *lim[b])
-                g2 = _grid(pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1])
+                g1 = value_grid(pred[b], steps[b], cfg.neighbourhood * sig[b], *lim[b])
+                g2 = value_grid(
+                    pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1]
+                )
                 lo, hi = max(lim[b + 2, 0], lim[b + 3, 0]), min(lim[b + 2, 1], lim[b + 3, 1])
                 centre = 0.5 * (pred[b + 2] + pred[b + 3])
-                g3 = _grid(centre, steps[b + 2], cfg.neighbourhood * sig[b + 2], lo, hi)
+                g3 = value_grid(centre, steps[b + 2], cfg.neighbourhood * sig[b + 2], lo, hi)
                 m = np.stack(np.meshgrid(g1, g2, g3, indexing="ij"), -1).reshape(-1, 3)
                 par = np.stack([m[:, 0], m[:, 1], m[:, 2], m[:, 2]], axis=1)
             else:
                 lo = max(lim[b, 0], lim[b + 2, 0], lim[b + 3, 0])
                 hi = min(lim[b, 1], lim[b + 2, 1], lim[b + 3, 1])
                 centre = float(np.mean(pred[[b, b + 2, b + 3]]))
-                gf = _grid(centre, steps[b], cfg.neighbourhood * sig[b], lo, hi)
-                ga = _grid(pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1])
+                gf = value_grid(centre, steps[b], cfg.neighbourhood * sig[b], lo, hi)
+                ga = value_grid(
+                    pred[b + 1], steps[b + 1], cfg.neighbourhood * sig[b + 1], *lim[b + 1]
+                )
                 m = np.stack(np.meshgrid(gf, ga, indexing="ij"), -1).reshape(-1, 2)
                 par = np.stack([m[:, 0], m[:, 1], m[:, 0], m[:, 0]], axis=1)
             if cfg.surprise > 0 and cfg.surprise_samples > 0:
@@ -2091,7 +1374,7 @@ class RoughTracker:
             sel = np.flatnonzero((x_ft[:, ci] <= cfg.max_xft) & (x_fa[:, ci] <= cfg.max_xfa))
             if m < 3 and sel.size:
                 # the part beyond the matched joint is hidden: it must lie in the silhouette
-                shift = _pull_back(feature, radius)[0][None] - pts[sel, m]
+                shift = pull_back(feature, radius)[0][None] - pts[sel, m]
                 seg = pts[sel, m:] + shift[:, None]
                 a, b = seg[:, :-1], seg[:, 1:]
                 sp = (a[:, :, None] + tfrac[None, None, :, None] * (b - a)[:, :, None]).reshape(
@@ -2130,7 +1413,7 @@ class RoughTracker:
         and its cell likelihood; appends (pose, log prior, x_p, prediction, score) of each
         palm that passes to ``good`` and returns how many palms were rendered."""
         cfg = self.config
-        stars = _xp_stars(cfg)
+        stars = xp_stars(cfg)
         # each palm's reach test and x_p depend on that palm alone (and on the frame): the
         # searches of one frame share them
         keys = [p.tobytes() for p in batch]
@@ -2153,12 +1436,12 @@ class RoughTracker:
         return int(ok.sum())
 
     def _steps_at(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
-        """:func:`_steps` at ``pose`` (read-only), computed once per pose and frame: the
+        """:func:`quantisation_steps` at ``pose`` (read-only), computed once per pose and frame: the
         searches of one frame (wider, global, relaxed) start from the same predictions."""
         key = pose.tobytes()
         steps = self._steps_memo.get(key)
         if steps is None:
-            steps = _steps(self.shape, pose, self.config)
+            steps = quantisation_steps(self.shape, pose, self.config)
             steps.flags.writeable = False
             self._steps_memo[key] = steps
         return steps
