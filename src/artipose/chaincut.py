@@ -62,7 +62,9 @@ class ChainBox:
     u_hi: NDArray[np.float64] | None = None
 
 
-def cos_range(lo: NDArray[np.float64], hi: NDArray[np.float64]):
+def cos_range(
+    lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Exact range ``(min, max)`` of ``cos`` over ``[lo, hi]`` (elementwise, ``lo <= hi``)."""
     clo = np.minimum(np.cos(lo), np.cos(hi))
     chi = np.maximum(np.cos(lo), np.cos(hi))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,14 +79,18 @@ def _model() -> ChainModel:
     return ChainModel(3, "2d", "fixed")
 
 
-def ellipsoid_problem(rules=TABLE_51_RULES, angle_change: float = ANGLE_CHANGE) -> ChainProblem:
+def ellipsoid_problem(
+    rules: Sequence[str] = TABLE_51_RULES, angle_change: float = ANGLE_CHANGE
+) -> ChainProblem:
     """Table 5.1: constraints, ±3 px observation error, bounded angle change per frame."""
     model = _model()
     cons = parse_rules(rules, model.layout(False).names)
     return ChainProblem(model, cons.phi, cons.b, OBSERVATION_BOUND, angle_change)
 
 
-def ekf_problem(rules=TABLE_41_RULES, acceleration_std: float = 0.03) -> ekf.EKFProblem:
+def ekf_problem(
+    rules: Sequence[str] = TABLE_41_RULES, acceleration_std: float = 0.03
+) -> ekf.EKFProblem:
     """Table 4.1: constraints and observation noise variance 5 px²."""
     model = _model()
     cons = parse_rules(rules, model.layout(True).names)

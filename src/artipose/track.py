@@ -53,7 +53,7 @@ from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,6 +69,9 @@ from .rough import (
     reverse_index,
 )
 from .silhouette import FILLS_FRAME
+
+if TYPE_CHECKING:
+    from .handsim import HandSequence
 
 __all__ = [
     "LOST_THRESHOLD",
@@ -854,7 +857,7 @@ def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
 
 def simulate_and_track(
     name: str, seed: int, beam: int = 5, overrides: dict[str, Any] | None = None
-):
+) -> tuple[HandSequence, Track]:
     """Simulate scenario ``name`` with ``seed`` (in memory) and track it at ``beam`` with
     the default tracker, or with the :class:`TrackConfig` fields ``overrides`` changed:
     ``(HandSequence, Track)``."""
