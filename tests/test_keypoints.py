@@ -139,10 +139,21 @@ def test_mediapipe_several_hands_by_handedness_or_index(tmp_path):
     path = write(tmp_path, "hands.json", doc)
     np.testing.assert_allclose(read_keypoints(path, part="right_hand").points[0], b)
     np.testing.assert_allclose(read_keypoints(path, part="left_hand").points[0], a)
+    # with labels, ``person`` counts among the hands of that label: one right hand here
+    with pytest.raises(InputError, match="no frame has a detection 1 .at most 1 labelled"):
+        read_keypoints(path, part="right_hand", person=1)
+    doc["frames"][0]["multi_handedness"][0]["classification"][0]["label"] = "Right"
+    path = write(tmp_path, "two_right.json", doc)
+    np.testing.assert_allclose(read_keypoints(path, part="right_hand", person=1).points[0], b)
+    np.testing.assert_allclose(read_keypoints(path, part="right_hand").points[0], a)
+    with pytest.raises(InputError, match="no frame with keypoints; the right hand has"):
+        read_keypoints(path, part="left_hand")
     del doc["frames"][0]["multi_handedness"]
     path = write(tmp_path, "hands2.json", doc)
     np.testing.assert_allclose(read_keypoints(path, part="right_hand", person=1).points[0], b)
     np.testing.assert_allclose(read_keypoints(path, part="right_hand").points[0], a)
+    with pytest.raises(InputError, match="no frame has a detection 2 .at most 2 per frame"):
+        read_keypoints(path, part="right_hand", person=2)
 
 
 # ------------------------------------------------------------------------------ COCO
@@ -181,6 +192,9 @@ def test_coco_results_list_and_person(tmp_path):
     second = read_keypoints(path, person=1)  # image 9 has one person only: a missing frame
     np.testing.assert_array_equal(second.frames, [4])
     np.testing.assert_allclose(second.points[0], p[1])
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, person=2)
+    assert "no frame has a detection 2 (at most 2 per frame" in one_line(err, path)
 
 
 def test_coco_wholebody_hands_and_body(tmp_path):
@@ -215,6 +229,27 @@ def test_coco_wholebody_hands_and_body(tmp_path):
     rh = read_keypoints(path, part="right_hand")
     assert np.isnan(rh.points[0]).all()  # righthand_valid: false
     np.testing.assert_allclose(rh.points[1], right)  # from the flat 133-point list
+    del doc["annotations"][1]  # the right hand is now unobserved in every frame
+    path = write(tmp_path, "left_only.json", doc)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, part="right_hand")
+    text = one_line(err, path)
+    assert "no keypoint is observed in any frame" in text and "--hand left" in text
+
+
+def test_nothing_observed_is_an_error_naming_the_reason(tmp_path):
+    rng = np.random.default_rng(5)
+    pts = random_points(rng, 4, 21)
+    vis = rng.uniform(0.2, 0.6, (4, 21))
+    path = write(tmp_path, "low.json", mediapipe_doc(pts, visibility=vis))
+    assert np.isfinite(read_keypoints(path, min_confidence=0.4).points).any()
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, min_confidence=0.7)
+    assert "every point's confidence is below 0.7" in one_line(err, path)
+    path = write(tmp_path, "nan.json", mediapipe_doc(np.full((3, 21, 2), np.nan)))
+    with pytest.raises(InputError) as err:
+        read_keypoints(path)
+    assert "every point is missing or NaN" in one_line(err, path)
 
 
 # ------------------------------------------------------------------------------ bad files

@@ -29,7 +29,8 @@ from artipose.geometry import (
     quaternion_from_rotation_vector,
     quaternion_multiply,
 )
-from artipose.lift import LiftConfig, depth_patterns, lift_chain
+from artipose.keypoints import Keypoints
+from artipose.lift import LiftConfig, depth_patterns, lift, lift_chain
 from artipose.skeletons import (
     FINGER_TABLES,
     SKELETONS,
@@ -557,3 +558,31 @@ def test_missing_and_non_json_keypoints(tmp_path, capsys):
     bad.write_text("landmarks: 21")
     assert main(["lift", str(bad), "--skeleton", "hand", "--out", out]) == 2
     assert "not JSON" in one_line_error(capsys)
+
+
+def test_nothing_observed_is_refused_and_a_chain_never_seen_is_said(tmp_path, capsys):
+    T = 6
+    _, _, kp3 = hand_sequence(T, 3)
+    pts = kp3[..., :2].copy()
+    pts[:, 5:9] = np.nan  # the index finger (landmarks 5-8) never seen
+    path = tmp_path / "kp.json"
+    path.write_text(json.dumps(mediapipe_json(pts, range(T), np.full((T, 21), 0.9))))
+    out = tmp_path / "o"
+    args = ["lift", str(path), "--skeleton", "hand", "--max-boxes", "300"]
+    assert main([*args, "--out", str(out / "x"), "--min-confidence", "2"]) == 2
+    assert "every point's confidence is below 2" in one_line_error(capsys)
+    assert not (out / "x").exists()
+    assert main([*args, "--out", str(out / "y")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    index = next(line for line in lines if line.split()[0] == "index")
+    assert "not seen in any frame (all 8 depth patterns open)" in index
+    middle = next(line for line in lines if line.split()[0] == "middle")
+    assert "depth patterns per frame" in middle and "not seen" not in middle
+
+
+def test_lift_refuses_keypoints_with_no_observed_point():
+    kp = Keypoints(
+        "k.json", "mediapipe", np.full((3, 21, 2), np.nan), np.ones((3, 21)), np.arange(3)
+    )
+    with pytest.raises(ValueError, match="no keypoint is observed"):
+        lift(kp, "hand")

@@ -678,13 +678,14 @@ def _lift(args: argparse.Namespace) -> int:
         )
         for c in result.chains:
             seen = c.observed & ~c.outliers
-            alive = np.mean([len(h) for h, s in zip(c.hypotheses, seen, strict=True) if s] or [0])
             bones = ", ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in c.lengths)
             extra = f", {int(c.outliers.sum())} outlier frame(s)" if c.outliers.any() else ""
-            print(
-                f"  {c.name:<12} lengths {bones} px; {alive:.1f} of {2**c.links} depth "
-                f"patterns per frame{extra}"
-            )
+            if seen.any():
+                alive = np.mean([len(h) for h, s in zip(c.hypotheses, seen, strict=True) if s])
+                patterns = f"{alive:.1f} of {2**c.links} depth patterns per frame"
+            else:
+                patterns = f"not seen in any frame (all {2**c.links} depth patterns open)"
+            print(f"  {c.name:<12} lengths {bones} px; {patterns}{extra}")
         print(f"wrote {', '.join(written)} to {out}")
     return EXIT_OK
 
@@ -948,7 +949,8 @@ def _parser() -> argparse.ArgumentParser:
         type=nonnegative_int,
         default=0,
         metavar="N",
-        help="which detection where a frame has several, in file order (default 0)",
+        help="which detection where a frame has several, in file order, counting from 0 "
+        "(MediaPipe hands with handedness labels: among those of --hand; default 0)",
     )
     lift.add_argument(
         "--max-boxes",

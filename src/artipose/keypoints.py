@@ -22,8 +22,8 @@ Formats
     ``multi_hand_landmarks``, and may be wrapped as ``{"landmark": [...]}`` (a
     ``NormalizedLandmarkList`` passed through ``MessageToDict``). A list of several
     landmark lists (several hands or people) is resolved by ``part`` against the
-    frame's ``handedness`` / ``multi_handedness`` labels when both are given, else by
-    ``person`` (an index).
+    frame's ``handedness`` / ``multi_handedness`` labels when both are given (``person``
+    then counts among the hands with that label), else by ``person`` (an index).
 ``coco``
     The COCO keypoint format: ``{"images": [...], "annotations": [...]}`` with
     ``annotations[i].keypoints = [x1, y1, v1, x2, ...]`` in px and ``image_id``. Frames are
@@ -163,7 +163,7 @@ def _stack(
 ) -> Keypoints:
     """Rows ``(frame, [(u, v, confidence), ...])`` to a :class:`Keypoints`."""
     if not rows:
-        raise InputError(f"{path}: no frame with keypoints")
+        raise _NothingObserved(f"{path}: no frame with keypoints")
     rows = sorted(rows, key=lambda r: r[0])
     frames = np.array([f for f, _ in rows], dtype=np.int64)
     dup = np.flatnonzero(np.diff(frames) == 0)
@@ -184,7 +184,27 @@ def _stack(
     low = (conf < min_conf) | (np.isnan(conf) & (min_conf > 0))
     bad = ~np.all(np.isfinite(pts), axis=-1) | low
     pts[bad] = np.nan
+    if bad.all():
+        why = (
+            f"every point's confidence is below {min_conf:g}"
+            if np.isfinite(arr[..., :2]).all(axis=-1).any()
+            else "every point is missing or NaN"
+        )
+        raise _NothingObserved(f"{path}: no keypoint is observed in any frame: {why}")
     return Keypoints(path, fmt, pts, conf, frames)
+
+
+class _NothingObserved(InputError):
+    """A file with no frame, or no observed point, of the part asked for."""
+
+
+def _no_detection(path: str, person: int, most: int, what: str = "") -> InputError:
+    """The error for a ``person`` index that no frame has (``most``: the most detections of
+    any frame, ``what`` they are)."""
+    return InputError(
+        f"{path}: no frame has a detection {person} (at most {most}{what} per frame; "
+        "the index counts from 0)"
+    )
 
 
 # ------------------------------------------------------------------------------ MediaPipe
@@ -244,22 +264,20 @@ def _handedness_label(item: Any) -> str | None:
     return None
 
 
-def _pick_detection(
-    path: str, where: str, frame: dict, value: list, part: str, person: int
-) -> list | None:
-    """One landmark list out of several detections (by handedness label, else by index)."""
+def _detections(frame: dict, value: list, part: str) -> list:
+    """The detections of a frame's landmark lists that ``person`` indexes: those whose
+    handedness label is ``part``'s hand where the frame labels them, else all of them."""
     if part in ("left_hand", "right_hand"):
         for key in _HANDEDNESS_KEYS:
             labels = frame.get(key)
             if isinstance(labels, list) and len(labels) == len(value):
                 want = part.split("_")[0]
-                for det, lab in zip(value, labels, strict=True):
-                    if _handedness_label(lab) == want:
-                        return _unwrap(det)
-                return None
-    if person >= len(value):
-        return None
-    return _unwrap(value[person])
+                return [
+                    det
+                    for det, lab in zip(value, labels, strict=True)
+                    if _handedness_label(lab) == want
+                ]
+    return value
 
 
 def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: float) -> Keypoints:
@@ -277,6 +295,8 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
     else:
         raise InputError(f"{path}: expected MediaPipe JSON: a list of frames")
     rows = []
+    most = 0  # the most detections in one frame (of the hand asked for, where labelled)
+    labelled = False
     px_scale_unknown = top_size is None
     for pos, frame in enumerate(frames):
         where = f"frame {pos}"
@@ -299,14 +319,23 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
         if value is None or value == []:
             continue  # nothing detected in this frame
         if _is_landmark_list(value):
+            most = max(most, 1)
+            if person > 0:  # one detection: the frame has no detection ``person``
+                continue
             marks = _unwrap(value)
         elif isinstance(value, list) and all(_is_landmark_list(v) for v in value):
-            marks = _pick_detection(path, where, frame, value, part, person)
-            if marks is None:
+            found = _detections(frame, value, part)
+            labelled |= found is not value
+            most = max(most, len(found))
+            if person >= len(found):
                 continue
+            marks = _unwrap(found[person])
         else:
             raise InputError(f"{path}: {where}: '{key}' is not a list of landmarks")
         rows.append((number, [_landmark(path, where, m, size) for m in marks]))
+    if not rows and person > 0 and most > 0:
+        what = f" labelled {part.split('_')[0]!r}" if labelled else ""
+        raise _no_detection(path, person, most, what)
     kp = _stack(path, "mediapipe", rows, min_conf)
     if px_scale_unknown:
         finite = kp.points[np.isfinite(kp.points)]
@@ -411,6 +440,8 @@ def _read_coco(
             continue
         where = f"image {image_id!r}"
         rows.append((number, _annotation_points(path, where, found[person], fmt, part)))
+    if not rows and person > 0 and by_image:
+        raise _no_detection(path, person, max(len(v) for v in by_image.values()))
     return _stack(path, fmt, rows, min_conf)
 
 
@@ -433,7 +464,8 @@ def read_keypoints(
     format : one of :data:`FORMATS`; ``auto`` looks at the content.
     part : one of :data:`PARTS`: what to take from a COCO-WholeBody file, and which hand
         to pick by its handedness label from a MediaPipe file with several hands.
-    person : which detection to take where a frame has several (0: the first).
+    person : which detection to take where a frame has several (0: the first; among the
+        hands labelled ``part`` where a MediaPipe frame labels them).
     min_confidence : points with a lower confidence become unobserved (NaN).
 
     Raises
@@ -450,6 +482,21 @@ def read_keypoints(
         raise ValueError(f"person must be a non-negative integer, got {person!r}")
     data = _load_json(where)
     fmt = detect_format(data) if format == "auto" else format
-    if fmt == "mediapipe":
-        return _read_mediapipe(where, data, part, person, float(min_confidence))
-    return _read_coco(where, data, fmt, part, person, float(min_confidence))
+
+    def read(part: str) -> Keypoints:
+        if fmt == "mediapipe":
+            return _read_mediapipe(where, data, part, person, float(min_confidence))
+        return _read_coco(where, data, fmt, part, person, float(min_confidence))
+
+    try:
+        return read(part)
+    except _NothingObserved as err:
+        if part not in ("left_hand", "right_hand"):
+            raise
+        other = "left_hand" if part == "right_hand" else "right_hand"
+        try:
+            read(other)
+        except InputError:
+            raise err from None
+        side = other.split("_")[0]
+        raise InputError(f"{err}; the {side} hand has keypoints (--hand {side})") from None

@@ -736,9 +736,13 @@ def lift(
     missing = [c.table for c in sk.chains if c.table not in tables]
     if missing:
         raise ValueError(f"no rules for the table(s) {', '.join(dict.fromkeys(missing))}")
+    if not np.isfinite(keypoints.points).all(axis=-1).any():
+        raise ValueError("no keypoint is observed in any frame (all missing or NaN)")
     limit = config.max_length if config.max_length is not None else _extent(keypoints.points)
     chains = []
-    for chain in tqdm(sk.chains, disable=not progress, desc="chains", unit="chain"):
+    bar = tqdm(sk.chains, disable=not progress, desc="lift", unit="chain")
+    for chain in bar:
+        bar.set_postfix_str(chain.name, refresh=False)
         pts = keypoints.points[:, list(sk.indices(layout, chain))]
         chains.append(
             lift_chain(
@@ -749,7 +753,7 @@ def lift(
                 joints=chain.joints,
                 name=chain.name,
                 max_length=limit,
-                progress=progress,
+                progress=False,  # one bar over the chains: nested bars move the cursor
             )
         )
     return LiftResult(
