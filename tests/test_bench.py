@@ -86,3 +86,12 @@ def test_bench_run_section_times_both_stages(tmp_path, capsys):
             r["stage1_seconds_per_frame"] + r["stage2_seconds_per_frame"]
         )
         assert r["stage1_seconds_per_frame"] > 0 and r["stage2_seconds_per_frame"] > 0
+
+
+def test_bench_unknown_workload_lists_every_name_before_any_work(capsys):
+    with pytest.raises(SystemExit) as err:
+        bench.main(["--only", "track", "nope", "--no-pin"])
+    assert err.value.code == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "unknown workload(s) nope" in line
+    assert line.endswith("ekf-beam4-mirror, track, run")

@@ -216,6 +216,14 @@ def test_known_joints_refuses_a_non_positive_noise():
     assert exc.value.code == 2 and "--known-joints must be positive" in err.getvalue()
 
 
+def test_joints_without_known_joints_is_refused():
+    from artipose.pipeline import main as pipeline_main
+
+    with contextlib.redirect_stderr(io.StringIO()) as err, pytest.raises(SystemExit) as exc:
+        pipeline_main(["--joints", "base-tip", "--seeds", "0"])
+    assert exc.value.code == 2 and "--joints applies with --known-joints only" in err.getvalue()
+
+
 @pytest.mark.parametrize("name", ["root_bound", "tip_bound", "line_bound", "orientation_bound"])
 def test_known_joints_refuses_a_setting_it_does_not_read(name):
     from artipose.pipeline import main as pipeline_main

@@ -635,6 +635,18 @@ def test_the_evaluation_commands_refuse_bad_seeds_and_jobs_before_any_work(
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    "module, option", [("track", "--beams"), ("twoway", "--beam"), ("pipeline", "--beam")]
+)
+def test_the_evaluation_commands_refuse_an_empty_beam(module, option, capsys):
+    import importlib
+
+    with pytest.raises(SystemExit) as exc:
+        importlib.import_module(f"artipose.{module}").main([option, "0", "--seeds", "0"])
+    assert exc.value.code == 2
+    assert f"{option}: expected a positive integer, got '0'" in capsys.readouterr().err
+
+
 def test_seeds_take_ranges_and_flatten_in_order():
     import argparse
 

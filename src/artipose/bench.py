@@ -209,21 +209,10 @@ def _time(name: str, run: Callable, frames: int, repeat: int, target: float) -> 
     return BenchResult(name, frames, seconds, target, c)
 
 
-def run_benchmarks(
-    frames: int = 500,
-    repeat: int = 3,
-    *,
-    only: Sequence[str] | None = None,
-    kernel: str = "auto",
-) -> list[BenchResult]:
-    """Time every workload (or those named in ``only``) over ``frames`` frames, best of
-    ``repeat`` runs after one warm-up run. ``kernel`` is the ellipsoid estimator's
-    ``SetMemberConfig.kernel`` ("numpy": the reference path)."""
-    if frames < 2 or repeat < 1:
-        raise ValueError(f"expected frames >= 2 and repeat >= 1, got {frames} and {repeat}")
-    kernels.resolve(kernel)
-    rng = np.random.default_rng(SEED)
-    workloads = {
+def _workloads(frames: int, rng: np.random.Generator, kernel: str) -> dict:
+    """The stage-2 workloads: name -> (a function that runs it once and returns its
+    per-frame counts, the target frames per second or 0 for none)."""
+    return {
         "ellipsoid-one-region": (
             lambda: _ellipsoid_workload(frames, _one_region_motion, rng, kernel=kernel),
             ELLIPSOID_TARGET,
@@ -252,6 +241,23 @@ def run_benchmarks(
             EKF_TARGET,
         ),
     }
+
+
+def run_benchmarks(
+    frames: int = 500,
+    repeat: int = 3,
+    *,
+    only: Sequence[str] | None = None,
+    kernel: str = "auto",
+) -> list[BenchResult]:
+    """Time every workload (or those named in ``only``) over ``frames`` frames, best of
+    ``repeat`` runs after one warm-up run. ``kernel`` is the ellipsoid estimator's
+    ``SetMemberConfig.kernel`` ("numpy": the reference path)."""
+    if frames < 2 or repeat < 1:
+        raise ValueError(f"expected frames >= 2 and repeat >= 1, got {frames} and {repeat}")
+    kernels.resolve(kernel)
+    rng = np.random.default_rng(SEED)
+    workloads = _workloads(frames, rng, kernel)
     names = list(workloads) if only is None else list(only)
     unknown = [n for n in names if n not in workloads]
     if unknown:
@@ -535,6 +541,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any(b < 1 for b in args.track_beams):
         parser.error(f"--track-beams must be at least 1, got {args.track_beams}")
     only = args.only
+    known = [*_workloads(2, np.random.default_rng(SEED), "numpy"), TRACK_SECTION, RUN_SECTION]
+    unknown = [n for n in only or () if n not in known]
+    if unknown:
+        parser.error(f"unknown workload(s) {', '.join(unknown)}; known: {', '.join(known)}")
     with_track = only is not None and TRACK_SECTION in only
     with_run = only is not None and RUN_SECTION in only
     stage2 = None if only is None else [n for n in only if n not in (TRACK_SECTION, RUN_SECTION)]

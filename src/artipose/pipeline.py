@@ -768,6 +768,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
     import sys
 
+    from .cli import positive_int
     from .track import add_run_arguments
 
     parser = argparse.ArgumentParser(
@@ -776,7 +777,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "combined system's criteria per run and over all runs.",
     )
     add_run_arguments(parser, range(10))
-    parser.add_argument("--beam", type=int, default=5)
+    parser.add_argument("--beam", type=positive_int, default=5)
     parser.add_argument("--json", help="also write the per-run metrics and the summary here")
     parser.add_argument(
         "--known-joints",
@@ -790,8 +791,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--joints",
         choices=list(KNOWN_JOINTS),
-        default="all",
-        help="with --known-joints: which joints of each finger are observed",
+        help="with --known-joints: which joints of each finger are observed (default all)",
     )
     parser.add_argument(
         "--set",
@@ -810,7 +810,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.overrides = parse_refine_overrides(args.set)
     except ValueError as err:
         parser.error(str(err))
+    if args.known_joints is None and args.joints is not None:
+        parser.error("--joints applies with --known-joints only")
     if args.known_joints is not None:
+        args.joints = args.joints or "all"
         bad = [v for v in args.known_joints if not v > 0]
         if bad:
             parser.error(f"--known-joints must be positive, not {bad[0]:g}")

@@ -1011,12 +1011,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m artipose.track``: the stage-1 criteria over scenarios and seeds."""
     import argparse
 
+    from .cli import positive_int
+
     parser = argparse.ArgumentParser(
         prog="python -m artipose.track",
         description="Track the simulated scenarios and print the stage-1 metrics per seed.",
     )
     add_run_arguments(parser, range(6))
-    parser.add_argument("--beams", nargs="+", type=int, default=[5])
+    parser.add_argument("--beams", nargs="+", type=positive_int, default=[5])
     parser.add_argument("--json", help="also write the metrics to this file")
     add_track_overrides(parser)
     args = parser.parse_args(argv)

@@ -251,6 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     and seeds."""
     import argparse
 
+    from .cli import positive_int
     from .track import (
         add_run_arguments,
         add_track_overrides,
@@ -265,7 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "lost frames and keypoint errors of both paths and of the per-frame choice.",
     )
     add_run_arguments(parser, range(6))
-    parser.add_argument("--beam", type=int, default=5)
+    parser.add_argument("--beam", type=positive_int, default=5)
     parser.add_argument(
         "--window",
         type=int,
