@@ -183,6 +183,22 @@ def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path):
     assert refine(model, obs, tmp_path / "ekf", "--method", "ekf", "--chain-cut") != 0
 
 
+def test_refine_chain_cut_is_refused_for_a_3d_chain(tmp_path, capsys):
+    arm3d = ROOT / "examples" / "arm3d"
+    out = tmp_path / "cut3d"
+    code = refine(
+        arm3d / "model.toml",
+        arm3d / "observations.csv",
+        out,
+        "--method",
+        "ellipsoid",
+        "--chain-cut",
+    )
+    assert code == 2
+    assert "--chain-cut applies to 2d chains only" in one_line_error(capsys)
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("method", ["ellipsoid", "ekf"])
 def test_refine_arm3d(tmp_path, method):
     """The 3d example (free root, orientation estimated), its first frames, both methods."""

@@ -357,6 +357,19 @@ def test_csv_comments_blank_lines_and_gaps(tmp_path, spec2d):
     assert np.isnan(obs.points[0, 1:]).all() and np.isnan(obs.points[1, [0, 2, 3]]).all()
 
 
+def test_csv_frame_numbers_far_apart_are_refused(tmp_path, spec2d):
+    """A gap is predicted through frame by frame: a span far beyond the observed frames
+    (10 T + 1000) is refused before any work; one just within it loads."""
+    ok = load_observations(write_csv(tmp_path, "frame,joint,u\n0,1,2\n1019,1,3\n"), spec2d)
+    np.testing.assert_array_equal(ok.frames, [0, 1019])  # span 1020 <= 10 * 2 + 1000
+    path = write_csv(tmp_path, "frame,joint,u\n0,1,2\n1020,1,3\n")
+    with pytest.raises(InputError) as info:
+        load_observations(path, spec2d)
+    message = str(info.value)
+    assert message.startswith(f"{path}: the frame numbers span 1021 frames for 2 observed")
+    assert "\n" not in message
+
+
 def test_csv_unobserved_rows_still_list_their_frame(tmp_path, spec2d):
     obs = load_observations(write_csv(tmp_path, "frame,joint,u\n4,2,\n5,2,nan\n"), spec2d)
     np.testing.assert_array_equal(obs.frames, [4, 5])

@@ -184,6 +184,8 @@ def _refine(args: argparse.Namespace) -> int:
     model_path, obs_path = os.fspath(args.model), os.fspath(args.observations)
     spec = load_model(model_path)  # the model first: its errors come before the data's
     obs = load_observations(obs_path, spec)
+    if args.chain_cut and spec.space != "2d":
+        raise CLIError(f'{model_path}: --chain-cut applies to 2d chains only (space = "2d")')
     out = _check_out(args.out)
     model = ChainModel(spec.links, spec.space, spec.root, spec.root_position)
     header = {"model": model_path, "observations": obs_path, "method": method}
@@ -848,7 +850,7 @@ def _parser() -> argparse.ArgumentParser:
         help="rough hand poses from a silhouette sequence (stage 1)",
         description="Track a hand through a folder of silhouette images (or one image, or a "
         "video) with the beam search of thesis ch. 2; the first frame must show the open "
-        "palm. Writes poses.json, overlay.mp4, overlay.png, beam_tree.png and, when "
+        "palm. Writes poses.json, overlay.mp4, overlay.png, beam_tree.png, report.html and, when "
         "truth.json is beside INPUT, metrics.json, metrics.csv and errors.png into DIR.",
     )
     track.add_argument("input", metavar="INPUT", help="folder of images, an image or a video")

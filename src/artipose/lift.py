@@ -74,6 +74,7 @@ from tqdm import tqdm
 from .constraints import parse_rules
 from .intervals import propagate
 from .keypoints import Keypoints
+from .modelfile import frame_span_problem
 from .output import atomic_path, write_json
 from .skeletons import Skeleton, get_skeleton, load_constraints
 
@@ -726,12 +727,9 @@ def lift(
     config = config or LiftConfig()
     sk = get_skeleton(skeleton) if isinstance(skeleton, str) else skeleton
     layout = sk.layout_for(keypoints.count)
-    span = int(keypoints.frames[-1] - keypoints.frames[0]) + 1
-    if span > 10 * len(keypoints.frames) + 1000:
-        raise ValueError(
-            f"the frame numbers span {span} frames for {len(keypoints.frames)} detections: "
-            "they do not look like the frames of one sequence (COCO image ids?)"
-        )
+    problem = frame_span_problem(keypoints.frames)
+    if problem:
+        raise ValueError(f"{problem} (COCO image ids?)")
     tables = load_constraints(sk) if rules is None else {k: list(v) for k, v in rules.items()}
     missing = [c.table for c in sk.chains if c.table not in tables]
     if missing:

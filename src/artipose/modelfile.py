@@ -63,6 +63,20 @@ class InputError(ValueError):
     ``'PATH:LINE: what is wrong'``."""
 
 
+def frame_span_problem(frames: NDArray[np.int64], what: str = "detections") -> str | None:
+    """Why the sorted frame numbers ``frames`` (T,) do not look like the frames of one
+    sequence, or None: they span more than ``10 T + 1000`` frames. Every frame between two
+    numbers is predicted through, so such a span costs that many steps and widens the
+    bounds without limit (COCO image ids taken for frame numbers, say)."""
+    span = int(frames[-1] - frames[0]) + 1
+    if span <= 10 * len(frames) + 1000:
+        return None
+    return (
+        f"the frame numbers span {span} frames for {len(frames)} {what}: they do not look "
+        "like the frames of one sequence"
+    )
+
+
 def _where(path: str, line: int | None = None) -> str:
     return f"{path}:{line}" if line is not None else path
 
@@ -616,6 +630,9 @@ def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observat
     if not values:
         raise InputError(f"{p}: no observation rows")
     frames = np.array(sorted({f for f, _ in values}), dtype=np.int64)
+    problem = frame_span_problem(frames, "observed frames")
+    if problem:
+        raise InputError(f"{p}: {problem} (every frame between is predicted through)")
     index = {int(f): t for t, f in enumerate(frames)}
     points = np.full((frames.shape[0], spec.links + 1, len(coords)), np.nan)
     for (frame, joint), value in values.items():

@@ -199,11 +199,15 @@ def _loop(step, state, points, frames, progress: bool, desc: str) -> list:
     """Step an estimator over frames 1.. (``state`` is that of frame 0); frame gaps are
     predicted through with ``step(state, None)``. Returns the state of every frame."""
     out = [state]
-    for t in tqdm(range(1, len(frames)), disable=not progress, desc=desc, unit="frame"):
-        for _ in range(int(frames[t] - frames[t - 1]) - 1):
-            state = step(state, None)
-        state = step(state, points[t])
-        out.append(state)
+    total = int(frames[-1] - frames[0]) if len(frames) else 0
+    with tqdm(total=total, disable=not progress, desc=desc, unit="frame") as bar:
+        for t in range(1, len(frames)):
+            for _ in range(int(frames[t] - frames[t - 1]) - 1):
+                state = step(state, None)
+                bar.update()
+            state = step(state, points[t])
+            out.append(state)
+            bar.update()
     return out
 
 
