@@ -499,6 +499,11 @@ def test_video_input(seq, sim_dir, tmp_path):
     assert m["smoothed"]["frames"] == 4  # the frames of the video, not of truth.json
     assert m["smoothed"]["mean_keypoint_error_rel"] < 0.15
     assert "4 frames" in stdout
+    note = f"truth.json has {seq.frames} frames and the input 4: only the first 4 are compared"
+    assert note in stdout  # said, not silent
+    (tmp_path / "truth.json").unlink()
+    code, stdout, err = track(str(video), "--out", str(out), "--beam", "1")
+    assert code == 0 and "note:" not in stdout and not (out / "metrics.json").exists()
 
 
 def test_broken_truth_is_an_input_error_before_tracking(small_dir, tmp_path):

@@ -556,6 +556,8 @@ def _track(args: argparse.Namespace) -> int:
     )
     if s.get("untracked"):
         print(f"  no frame tracked: {s['untracked']}")
+    if s.get("truth_note"):
+        print(f"  note: {s['truth_note']}")
     if report.metrics is not None:
         for key, label in (("smoothed", "smoothed path"), ("per_frame", "per-frame best")):
             m = report.metrics[key]
@@ -591,6 +593,8 @@ def _run(args: argparse.Namespace) -> int:
         f"{s['stage1_seconds_per_frame']:.3g} s, stage 2 {s['stage2_seconds_per_frame']:.3g} s "
         "per frame"
     )
+    if s.get("truth_note"):
+        print(f"  note: {s['truth_note']}")
     m = report.metrics
     if m is not None:
         for key in ("rough", "refined"):

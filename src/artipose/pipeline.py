@@ -560,6 +560,7 @@ def run_pipeline(
         "stage1_seconds_per_frame": (t1 - t0) / n,
         "stage2_seconds_per_frame": (t2 - t1) / n,
         "statuses": stage1.summary.get("statuses", {}),
+        "truth_note": stage1.summary.get("truth_note"),
     }
     return PipelineReport(out, tuple(written), metrics, summary, ref)
 

@@ -833,9 +833,23 @@ def run_track(
         "two_way": track.reverse is not None,
         "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
         "truth": None if tpath is None else os.fspath(tpath),
+        "truth_note": None if truth is None else truth_mismatch(truth, len(track.frames), tpath),
         "untracked": untracked_reason(track, as_mask),
     }
     return TrackReport(out, len(track.frames), tuple(written), metrics, summary, track, tuple(info))
+
+
+def truth_mismatch(truth: dict[str, Any], frames: int, path: os.PathLike[str] | str) -> str | None:
+    """What the metrics compare when the ground truth at ``path`` and an input of
+    ``frames`` frames differ in length (the frames both have, by index: a clip of the
+    sequence compares right, another sequence does not), or None when they agree."""
+    n = len(truth["frames"])
+    if n == frames:
+        return None
+    return (
+        f"{os.fspath(path)} has {n} frames and the input {frames}: only the first "
+        f"{min(n, frames)} are compared (is it this sequence's truth?)"
+    )
 
 
 def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
