@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["write_json", "atomic_path", "to_jsonable"]
+__all__ = ["write_json", "atomic_path", "to_jsonable", "unwritable_reason"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -41,10 +41,13 @@ class atomic_path:
         self.path = Path(path)
 
     def __enter__(self) -> Path:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.stem}.", suffix=self.path.suffix, dir=self.path.parent
-        )
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(
+                prefix=f".{self.path.stem}.", suffix=self.path.suffix, dir=self.path.parent
+            )
+        except OSError as err:  # name the file asked for, not the temporary one
+            raise OSError(err.errno, err.strerror, str(self.path)) from err
         os.close(fd)
         self.tmp = Path(tmp)
         return self.tmp
@@ -57,6 +60,25 @@ class atomic_path:
             os.replace(self.tmp, self.path)
         else:
             self.tmp.unlink(missing_ok=True)
+            if isinstance(exc, OSError) and exc.filename == str(self.tmp):
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from exc
+
+
+def unwritable_reason(folder: str | os.PathLike[str]) -> str | None:
+    """Why files cannot be written into ``folder`` (created if missing), or None when they
+    can: probed with a temporary file in ``folder`` or, when it does not exist yet, in
+    its nearest existing ancestor. Nothing is left behind."""
+    probe = Path(folder).absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{probe} is not a directory"
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as err:
+        return f"cannot write into {probe}: {err.strerror or err}"
+    return None
 
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> Path:

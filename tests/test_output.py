@@ -1,0 +1,88 @@
+"""Writing results (artipose.output): atomic files, errors that name the file asked for,
+and the check that an output folder can be written before any work."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import tempfile
+
+import pytest
+
+from artipose import output
+from artipose.cli import main
+
+
+def test_write_json_is_atomic_and_leaves_no_temporary(tmp_path):
+    path = tmp_path / "sub" / "a.json"
+    output.write_json(path, {"x": float("nan"), "y": [1, 2]})
+    assert json.loads(path.read_text()) == {"x": None, "y": [1, 2]}
+    assert sorted(p.name for p in path.parent.iterdir()) == ["a.json"]
+    with pytest.raises(TypeError), output.atomic_path(path) as tmp:
+        tmp.write_text("half")
+        raise TypeError("stop")
+    assert json.loads(path.read_text())["y"] == [1, 2]  # the old file is kept
+    assert sorted(p.name for p in path.parent.iterdir()) == ["a.json"]
+
+
+def test_a_write_error_names_the_file_asked_for_not_the_temporary(tmp_path, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", str(tmp_path / ".a.x.json"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(PermissionError) as err:
+        output.write_json(tmp_path / "a.json", {})
+    assert err.value.filename == str(tmp_path / "a.json")
+    monkeypatch.undo()
+
+    with pytest.raises(OSError) as err, output.atomic_path(tmp_path / "b.json") as tmp:
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp))
+    assert err.value.filename == str(tmp_path / "b.json") and err.value.errno == errno.ENOSPC
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unwritable_reason(tmp_path, monkeypatch):
+    assert output.unwritable_reason(tmp_path) is None
+    assert output.unwritable_reason(tmp_path / "new" / "deeper") is None
+    assert not (tmp_path / "new").exists()  # nothing created
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert output.unwritable_reason(blocker / "sub") == f"{blocker} is not a directory"
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    reason = output.unwritable_reason(tmp_path / "new")
+    assert reason == f"cannot write into {tmp_path}: Permission denied"
+    assert list(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_output_folder_is_refused_before_any_work(tmp_path, capsys):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        code = main(["simulate", "finger-bend", "--out", str(folder / "x")])
+    finally:
+        folder.chmod(0o755)
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"artipose: error: {folder / 'x'}: cannot write into {folder}: Permission denied"
+
+
+def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """The same through the command line, with the probe refused (root ignores modes)."""
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    out = tmp_path / "out"
+    code = main(["simulate", "finger-bend", "--out", str(out)])
+    assert code == 2
+    line = capsys.readouterr().err.strip()
+    assert line == f"artipose: error: {out}: cannot write into {tmp_path}: Permission denied"
+    assert not out.exists()
