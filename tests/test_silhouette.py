@@ -12,6 +12,7 @@ from artipose.silhouette import (
     Features,
     SilhouetteError,
     clean_mask,
+    close_border_gap,
     extract_features,
 )
 
@@ -327,6 +328,53 @@ def test_hand_touching_the_top_border_gives_a_note() -> None:
     assert not f.wrist_from_fallback and along_arm(f, hand)[0] <= wrist_tolerance(hand)
     middle = min(f.protrusions, key=lambda p: np.linalg.norm(p.tip - hand.tips["middle"]))
     assert middle.tip[1] <= 2.0  # truncated by the border
+
+
+@pytest.mark.parametrize("gap", [1, 2, 3])
+@pytest.mark.parametrize("side", ["bottom", "left"])
+def test_a_hand_stopping_short_of_the_border_is_extended_to_it(gap: int, side: str) -> None:
+    """A dark edge of ``gap`` px between the arm and the frame's border (a video's black
+    rows, a mask cropped inside) must not hide the arm: the features are those of the
+    same hand touching the border, and a note says what was done."""
+    hand = Hand(1.0, 0.0)
+    if side == "left":  # the arm enters from the left border
+        hand.mask = np.ascontiguousarray(np.rot90(hand.mask, -1))[:, :320]
+    touching = hand.mask
+    short = touching.copy()
+    if side == "bottom":
+        short[-gap:] = False
+    else:
+        short[:, :gap] = False
+    extended, which = close_border_gap(short, 3)
+    assert which == side
+    np.testing.assert_array_equal(extended, touching)  # the arm's edge rows repeated
+    f, ref = extract_features(short), extract_features(touching)
+    check_invariants(f, short)
+    assert f"the hand stopped short of the {side} border; extended to it" in f.notes
+    assert f.arm is not None and f.wrist is not None and not f.wrist_from_fallback
+    np.testing.assert_allclose(f.wrist, ref.wrist, atol=1.0)
+    assert len(f.protrusions) == len(ref.protrusions) >= 4
+    off = extract_features(short, config=FeatureConfig(border_gap=0))
+    assert off.arm is None  # without it the arm is lost, as before
+
+
+def test_close_border_gap_leaves_hands_that_touch_or_are_far_from_a_border() -> None:
+    hand = Hand(1.0, 0.0)
+    same, which = close_border_gap(hand.mask, 3)
+    assert which is None and same is hand.mask  # touching the bottom already
+    floating = np.zeros(SHAPE, dtype=bool)
+    floating[50:120, 60:140] = True
+    assert close_border_gap(floating, 3) == (floating, None)  # 50+ px from every border
+    near_two = np.zeros(SHAPE, dtype=bool)
+    near_two[100:237, 150:170] = True  # a strip 3 px above the bottom
+    near_two[110:130, 2:150] = True  # and a narrower one 2 px from the left
+    out, which = close_border_gap(near_two, 3)
+    assert which == "left"  # the side whose outermost line has more hand: 20 vs 20 -> nearer
+    near_two[100:237, 140:175] = True
+    out, which = close_border_gap(near_two, 3)
+    assert which == "bottom" and out[237:].sum() == 3 * 35
+    with pytest.raises(ValueError, match="border_gap"):
+        FeatureConfig(border_gap=-1)
 
 
 def test_clean_mask_fills_holes_and_drops_specks_and_spikes() -> None:

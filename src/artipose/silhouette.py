@@ -59,6 +59,7 @@ __all__ = [
     "SilhouetteError",
     "FILLS_FRAME",
     "clean_mask",
+    "close_border_gap",
     "extract_features",
 ]
 
@@ -99,6 +100,12 @@ class FeatureConfig:
         skeleton ends in the palm's corners.
     border_margin : float
         A branch end within this many px of the image border touches it.
+    border_gap : int
+        A hand that touches no image border but stops at most this many px short of one
+        (a dark edge of a video frame, a mask cropped a pixel inside) is extended to that
+        border by repeating its outermost row or column there (the side whose outermost
+        line holds the most hand pixels, where several are that near): the arm enters
+        from a border (sec. 2.3). 0 turns it off.
     max_fill : float
         A mask covering more than this fraction of the image is not a hand.
     """
@@ -111,6 +118,7 @@ class FeatureConfig:
     min_points: int = 4
     min_aspect: float = 0.8
     border_margin: float = 2.0
+    border_gap: int = 3
     max_fill: float = 0.9
 
     def __post_init__(self) -> None:
@@ -128,6 +136,8 @@ class FeatureConfig:
             )
         if not 0.0 < self.max_fill <= 1.0:
             raise ValueError(f"max_fill must be in (0, 1], got {self.max_fill}")
+        if self.border_gap < 0:
+            raise ValueError(f"border_gap must be >= 0, got {self.border_gap}")
 
 
 @dataclass(frozen=True)
@@ -604,6 +614,36 @@ def _leading(flags: NDArray[np.bool_]) -> int:
 _SIDES = ("top", "bottom", "left", "right")
 
 
+def close_border_gap(hand: NDArray[np.bool_], gap: int) -> tuple[NDArray[np.bool_], str | None]:
+    """``hand`` (H, W) extended to the image border it stops at most ``gap`` px short of,
+    when it touches none (see :attr:`FeatureConfig.border_gap`), and the side extended
+    (``'top'``, ``'bottom'``, ``'left'``, ``'right'``; None and ``hand`` itself when it
+    touches a border already, or no border is that near)."""
+    rows, cols = np.nonzero(hand)
+    if gap <= 0 or rows.size == 0:
+        return hand, None
+    h, w = hand.shape
+    first = (rows.min(), h - 1 - rows.max(), cols.min(), w - 1 - cols.max())
+    if min(first) == 0:
+        return hand, None
+    lines = (hand[rows.min()], hand[rows.max()], hand[:, cols.min()], hand[:, cols.max()])
+    near = [i for i in range(4) if first[i] <= gap]
+    if not near:
+        return hand, None
+    side = max(near, key=lambda i: (int(np.count_nonzero(lines[i])), -first[i]))
+    out = hand.copy()
+    n = int(first[side])
+    if side == 0:
+        out[:n] = lines[0]
+    elif side == 1:
+        out[h - n :] = lines[1]
+    elif side == 2:
+        out[:, :n] = lines[2][:, None]
+    else:
+        out[:, w - n :] = lines[3][:, None]
+    return out, _SIDES[side]
+
+
 def _border_side(p: NDArray[np.float64], shape: tuple[int, int], margin: float) -> str | None:
     """Nearest image border of row-col point ``p`` if within ``margin`` px, else None."""
     h, w = shape
@@ -665,6 +705,9 @@ def extract_features(
     notes: list[str] = []
     if blobs > 1:
         notes.append(f"{blobs} blobs in the mask; kept the largest")
+    hand, extended = close_border_gap(hand, config.border_gap)
+    if extended:
+        notes.append(f"the hand stopped short of the {extended} border; extended to it")
     area = int(np.count_nonzero(hand))
     min_len = config.min_branch_fraction * np.sqrt(area)
     k = config.width_step
