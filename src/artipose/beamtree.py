@@ -1,4 +1,4 @@
-"""The beam's probabilities and its stored tree (thesis sec. 2.7, eq. 2.10-2.13, fig. 2.30).
+"""The beam's probabilities and its stored tree (thesis sec. 2.7, eq. 2.11-2.13, fig. 2.30).
 
 The finger prior around one prediction (eq. 2.12, with a flat share beyond the thesis:
 :func:`finger_log_prior`), the sum over the mixture of predictions in log space

@@ -14,8 +14,8 @@ Subcommands
 ``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask] [--no-polish] ...``
     Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
     beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
-    ``beam_tree.png`` and, when ``truth.json`` is beside INPUT, ``metrics.json``,
-    ``metrics.csv``, ``errors.png`` and ``report.html`` into DIR. ``--no-path-smoothing``:
+    ``beam_tree.png``, ``report.html`` and, when ``truth.json`` is beside INPUT,
+    ``metrics.json``, ``metrics.csv`` and ``errors.png`` into DIR. ``--no-path-smoothing``:
     the path's hypotheses' own poses, not averaged over neighbouring frames; ``--two-way``:
     also track backwards from the last frame and take each frame from the better pass.
 ``artipose run [INPUT] --out DIR [--beam B] [--hand H] [--mask] [--no-polish] [--constraints F]``
