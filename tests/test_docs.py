@@ -87,3 +87,15 @@ def test_every_cited_class_member_exists(doc):
     assert refs or not DOCS[doc]
     missing = [f"{c}.{m}" for c, m in refs if not _has(classes[c], m)]
     assert not missing, f"{doc} cites members the classes do not have: {missing}"
+
+
+def test_the_readme_python_example_runs(monkeypatch):
+    """The README's Python blocks run as written, from the repository root."""
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks
+    monkeypatch.chdir(ROOT)
+    for code in blocks:
+        scope: dict = {}
+        exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - our own README
+    assert scope["pose"].shape == (25,) and scope["index"].lengths.shape == (3, 2)

@@ -122,6 +122,7 @@ class TrackReport:
     ``truth.json``) and a short summary (``frames``, ``statuses`` counts,
     ``seconds_per_frame`` (both passes' with ``two_way``), ``candidates_per_frame``,
     ``hypotheses_per_frame``, ``input``, ``beam``, ``side``, ``truth``, ``two_way``,
+    ``truth_note``: :func:`truth_mismatch`, None when the truth has the input's frames;
     ``untracked``: :func:`untracked_reason`, None once a frame is tracked), and
     the track itself with the frames' read
     information (for stage 2, :mod:`artipose.pipeline`)."""
