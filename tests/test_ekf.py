@@ -400,3 +400,11 @@ def test_ekf_sequence_satisfies_table_41_and_the_step_bound(seed):
     np.testing.assert_allclose(std[lay.theta] ** 2, 0.2)
     np.testing.assert_allclose(std[lay.r] ** 2, 400.0)
     assert problem.observation_std**2 == pytest.approx(5.0)
+
+
+def test_initial_hypothesis_checks_its_orientation():
+    q = ekf.initial_hypothesis(np.zeros(3), np.ones(3), [2.0, 0.0, 0.0, 0.0]).orientation
+    np.testing.assert_array_equal(q, [1.0, 0.0, 0.0, 0.0])
+    for bad in (np.zeros(4), [1.0, 0.0, np.inf, 0.0], np.ones(5)):
+        with pytest.raises(ValueError, match="quaternion"):
+            ekf.initial_hypothesis(np.zeros(3), np.ones(3), bad)

@@ -123,7 +123,9 @@ def test_the_command_writes_json_csv_and_png(tmp_path, capsys):
         assert exc.value.code == 2
     afile = tmp_path / "a-file"
     afile.write_text("x")
-    assert ob.main(["--out", str(afile), "--fingers", "little"]) == 2  # refused before any work
+    with pytest.raises(SystemExit) as exc:  # a usage error, before any work
+        ob.main(["--out", str(afile), "--fingers", "little"])
+    assert exc.value.code == 2
     assert "exists and is not a directory" in capsys.readouterr().err
     assert afile.read_text() == "x"
 

@@ -280,6 +280,12 @@ def test_track_contains_3d_accounts_for_region_orientation():
     assert region_contains_point(problem, region, local)
     track = SetMemberTrack(problem, np.array([0]), [[region]])
     assert track.contains(truth[None])[0]
+    np.testing.assert_allclose(  # an unnormalised orientation is normalised
+        initial_region(problem, local - hw, local + hw, orientation=3 * q1).orientation, q1
+    )
+    for bad in (np.zeros(4), np.full(4, np.nan), np.ones(3)):
+        with pytest.raises(ValueError, match="quaternion"):
+            initial_region(problem, local - hw, local + hw, orientation=bad)
 
 
 # ---------------------------------------------------------------- interval propagation

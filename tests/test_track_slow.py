@@ -23,5 +23,5 @@ def test_scenario_is_never_lost_with_a_beam_of_five(scenario, seed):
         tracker.step(mask)
     metrics = evaluate_track(tracker.result(), truth_json(seq), beam=5)
     assert metrics["smoothed"]["lost_frames"] == 0
-    assert metrics["smoothed"]["mean_keypoint_error_rel"] <= 0.10  # the target
+    assert metrics["smoothed"]["mean_keypoint_error_rel"] <= 0.10  # the target
     assert metrics["smoothed"]["estimated_frames"] == len(seq.masks)

@@ -108,14 +108,14 @@ def finger_ambiguity(
 # ----------------------------------------------------------------------------- the command
 def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:
     from .handsim import truth_json
-    from .track import LOST_THRESHOLD, _frame_errors, simulate_and_track
+    from .track import LOST_THRESHOLD, frame_errors, simulate_and_track
 
     name, seed, samples, tolerance = job
     seq, track = simulate_and_track(name, seed)
     rng = np.random.default_rng([seed, 20261221])
     palm = seq.shape.palm_length
     true_kp = keypoints(seq.shape, seq.poses)[..., :2]
-    errors = _frame_errors(track, truth_json(seq), "smoothed")
+    errors = frame_errors(track, truth_json(seq), "smoothed")
     rows = []
     for k in range(seq.frames):
         amb = [
@@ -197,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from .cli import add_seeds_argument, positive_int
     from .handsim import SCENARIOS
-    from .output import atomic_path, write_json
+    from .output import atomic_path, out_dir_problem, write_json
     from .track import map_jobs
 
     parser = argparse.ArgumentParser(
@@ -214,8 +214,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.samples < 2 or args.tolerance_px < 0:
         parser.error("--samples must be >= 2 and --tolerance-px >= 0")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {out}: exists and is not a directory")
+    if problem := out_dir_problem(out):
+        parser.error(f"--out {out}: {problem}")
     work = [(args.scenario, s, args.samples, args.tolerance_px) for s in args.seeds]
     runs = map_jobs(_one, work, args.jobs, progress=True)
     summaries = [summarise(r) for r in runs]

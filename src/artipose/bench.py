@@ -48,7 +48,6 @@ if __name__ == "__main__" and not _NUMPY_PRELOADED:
         os.environ[_var] = "1"
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
@@ -63,6 +62,7 @@ from . import ekf, kernels  # noqa: E402
 from .chain import ChainModel  # noqa: E402
 from .constraints import parse_rules  # noqa: E402
 from .experiments import TABLE_41_RULES, TABLE_51_RULES  # noqa: E402
+from .output import write_json  # noqa: E402
 from .refine import run_ekf, run_setmember  # noqa: E402
 from .setmember import ChainProblem, SetMemberConfig  # noqa: E402
 from .sim import keyframe_motion, make_sequence  # noqa: E402
@@ -628,8 +628,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             payload["track"] = [r.to_json() for r in track_results]
         if with_run:
             payload["run"] = [r.to_json() for r in run_results]
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        write_json(args.json, payload)
         print(f"\nwrote {args.json}")
     return 0
 

@@ -127,15 +127,12 @@ def add_seeds_argument(parser: argparse.ArgumentParser, default: Sequence[int]) 
 def _check_out(out: str) -> Path:
     """The output folder; refused, before any work, if it exists and is not a folder or
     files cannot be written there (nothing is created)."""
-    from .output import unwritable_reason
+    from .output import out_dir_problem
 
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise CLIError(f"{out}: exists and is not a directory (--out expects a directory)")
-    reason = unwritable_reason(path)
-    if reason:
-        raise CLIError(f"{out}: {reason}")
-    return path
+    problem = out_dir_problem(out)
+    if problem:
+        raise CLIError(f"{out}: {problem}")
+    return Path(out)
 
 
 # ----------------------------------------------------------------------------------------

@@ -62,7 +62,12 @@ from scipy.linalg import blas as _blas
 from scipy.linalg import lapack
 
 from .chain import ChainModel, StateLayout, cumulative_matrix
-from .geometry import quaternion_from_rotation_vector, quaternion_multiply
+from .geometry import (
+    check_quaternion,
+    quaternion_from_rotation_vector,
+    quaternion_identity,
+    quaternion_multiply,
+)
 from .truncation import _SKIP_DISTANCE, Gaussian, standard_truncated_moments
 
 __all__ = ["EKFConfig", "EKFProblem", "Hypothesis", "initial_hypothesis", "predict", "step"]
@@ -216,8 +221,8 @@ def initial_hypothesis(
     """A hypothesis ``N(mean, diag(std²))``; mean and std of shape (n,)."""
     mean = np.asarray(mean, dtype=float)
     std = np.asarray(std, dtype=float)
-    q = np.array([1.0, 0, 0, 0]) if orientation is None else np.asarray(orientation, float)
-    return Hypothesis(Gaussian(mean, np.diag(std * std)), 0.0, q / np.linalg.norm(q))
+    q = quaternion_identity() if orientation is None else check_quaternion(orientation)
+    return Hypothesis(Gaussian(mean, np.diag(std * std)), 0.0, q)
 
 
 def predict(problem: EKFProblem, g: Gaussian) -> Gaussian:

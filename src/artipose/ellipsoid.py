@@ -33,7 +33,7 @@ __all__ = [
 ]
 
 _CRITERIA = ("trace", "det")
-_MIN_HALF_WIDTH = 1e-6  # floor of c / sqrt(G): thinner slabs are widened to it (SPEC §7.1)
+MIN_HALF_WIDTH = 1e-6  # floor of c / sqrt(G): thinner slabs are widened to it (SPEC §7.1)
 _EPS = float(np.finfo(float).eps)  # machine epsilon of float64
 
 
@@ -254,7 +254,7 @@ def fuse_slab(
     u = Pm / sqrt_g  # P m' for the normalised m' = m / sqrt(G)
     # a vanishing slab: floor its half-width (the exact section by the mid-plane is not an
     # outer bound of E ∩ S near a tangent cap, and λ would grow without bound)
-    c = max(c, _MIN_HALF_WIDTH)
+    c = max(c, MIN_HALF_WIDTH)
     n = center.shape[0]
     if criterion == "trace":
         mu = float(shape.trace())

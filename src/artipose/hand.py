@@ -51,6 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "FINGERS",
     "ANGLE_NAMES",
+    "FLEXION_NAMES",
     "KEYPOINT_NAMES",
     "POSE_SIZE",
     "HandShape",
@@ -74,6 +75,9 @@ ANGLE_NAMES = (
     "thumb_ip",
     *(f"{f}_{j}" for f in FINGERS[1:] for j in ("mcp_flex", "mcp_abd", "pip", "dip")),
 )
+# each finger's three flexion angles of ANGLE_NAMES (its first, third and fourth angle):
+# thumb CMC, MCP, IP; fingers 2-5 MCP, PIP, DIP
+FLEXION_NAMES = tuple(tuple(ANGLE_NAMES[4 * f + a] for a in (0, 2, 3)) for f in range(5))
 KEYPOINT_NAMES = (
     "wrist",
     "thumb_cmc",

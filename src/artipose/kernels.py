@@ -29,6 +29,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from .ellipsoid import MIN_HALF_WIDTH
+
 try:  # an optional accelerator: the NumPy path gives the same numbers without it
     import numba
 except ImportError:  # pragma: no cover - exercised where Numba is absent
@@ -53,8 +55,7 @@ AVAILABLE: bool = numba is not None
 KERNELS = ("auto", "numpy", "numba")
 
 EMPTY, UNCHANGED, FUSED, BAD_NORMAL = 0, 1, 2, 3
-_MIN_HALF_WIDTH = 1e-6  # as ellipsoid._MIN_HALF_WIDTH
-_EPS = 2.220446049250313e-16  # float64 machine epsilon, as ellipsoid._EPS
+_EPS = float(np.finfo(float).eps)  # machine epsilon of float64
 
 
 def resolve(kernel: str) -> bool:
@@ -205,7 +206,7 @@ def fuse_slab_scaled(
         lo, hi = max(eps - c, -1.0), min(eps + c, 1.0)
         eps, c = 0.5 * (lo + hi), 0.5 * (hi - lo)
     u = Pm / sqrt_g
-    c = max(c, _MIN_HALF_WIDTH)
+    c = max(c, MIN_HALF_WIDTH)
     if trace:
         mu = 0.0
         gamma = 0.0

@@ -37,7 +37,6 @@ consistent span found, against the initial width of stage 2 (the model hand's le
 from __future__ import annotations
 
 import csv
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -425,7 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     from .handrefine import HandRefineConfig
-    from .output import atomic_path, write_json
+    from .output import atomic_path, out_dir_problem, write_json
     from .track import add_run_arguments, map_jobs
 
     ap = argparse.ArgumentParser(
@@ -457,9 +456,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error("--radius-factors must be positive")
     radius_factors = tuple(sorted(args.radius_factors, key=lambda f: abs(f - 1.0)))
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        print(f"error: {out}: exists and is not a directory (--out expects one)", file=sys.stderr)
-        return 2
+    if problem := out_dir_problem(out):
+        ap.error(f"--out {out}: {problem}")
     spread = HandRefineConfig().length_spread
     fingers = tuple(FINGERS.index(f) for f in args.fingers)
     work = [

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["write_json", "atomic_path", "to_jsonable", "unwritable_reason"]
+__all__ = ["write_json", "atomic_path", "to_jsonable", "unwritable_reason", "out_dir_problem"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -86,3 +86,12 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(to_jsonable(obj), indent=2) + "\n")
     return Path(path)
+
+
+def out_dir_problem(folder: str | os.PathLike[str]) -> str | None:
+    """Why ``folder`` cannot take a command's results (``--out``), or None: it exists and
+    is not a folder, or files cannot be written there (:func:`unwritable_reason`)."""
+    path = Path(folder)
+    if path.exists() and not path.is_dir():
+        return "exists and is not a directory (--out expects a directory)"
+    return unwritable_reason(path)

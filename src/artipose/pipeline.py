@@ -38,7 +38,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .hand import ANGLE_NAMES, FINGERS, KEYPOINT_NAMES, HandShape, keypoints, palm_rotation
+from .hand import (
+    FINGERS,
+    FLEXION_NAMES,
+    KEYPOINT_NAMES,
+    HandShape,
+    keypoints,
+)
 from .handrefine import (
     ANGLE_INDEX,
     HandRefineConfig,
@@ -54,7 +60,6 @@ PHALANX_NAMES = (
     ("metacarpal", "proximal", "distal"),
     *((("proximal", "middle", "distal"),) * 4),
 )
-FLEXION_NAMES = tuple(tuple(ANGLE_NAMES[4 * f + a] for a in ANGLE_INDEX) for f in range(5))
 
 
 def default_sequence() -> Path:
@@ -66,7 +71,8 @@ def default_sequence() -> Path:
 @dataclass(frozen=True)
 class PipelineReport:
     """The result of :func:`run_pipeline`: the output folder, the files written (relative
-    to it), the metrics (None without truth), timings and the stage-2 result."""
+    to it), the metrics (None without truth), a summary (frames, statuses, each stage's
+    seconds per frame, ``truth_note``) and the stage-2 result itself."""
 
     out_dir: Path
     written: tuple[str, ...]
@@ -82,46 +88,6 @@ def _refined_poses(track: Track, ref: HandRefinement) -> list[NDArray[np.float64
         pose = track.path_pose(k)
         out.append(None if pose is None else ref.refined_pose(k, pose))
     return out
-
-
-def _pose_errors(
-    shape: HandShape,
-    poses: Sequence[NDArray[np.float64] | None],
-    truth: Mapping[str, Any],
-    lost_threshold: float,
-) -> dict[str, Any]:
-    """The keys of stage 1's ``metrics.json`` for a list of poses (None: no estimate)."""
-    palm = float(truth["palm_length"])
-    frames = truth["frames"]
-    px, ang, palm_err, lost = [], [], [], []
-    for k in range(min(len(poses), len(frames))):
-        pose = poses[k]
-        if pose is None:
-            lost.append(k)
-            continue
-        tp = np.asarray(frames[k]["pose"], float)
-        kp = keypoints(shape, pose)[:, :2]
-        e = float(np.linalg.norm(kp - np.asarray(frames[k]["keypoints_2d"], float), axis=1).mean())
-        px.append(e)
-        ang.append(math.degrees(float(np.abs(pose[5:] - tp[5:]).mean())))
-        R = palm_rotation(pose[2:5]).T @ palm_rotation(tp[2:5])
-        palm_err.append(math.degrees(math.acos(float(np.clip((np.trace(R) - 1) / 2, -1, 1)))))
-        if e / palm > lost_threshold:
-            lost.append(k)
-
-    def mean(v: list[float]) -> float | None:
-        return float(np.mean(v)) if v else None
-
-    return {
-        "mean_keypoint_error_px": mean(px),
-        "mean_keypoint_error_rel": None if not px else float(np.mean(px)) / palm,
-        "mean_joint_angle_error_deg": mean(ang),
-        "mean_flexion_error_deg": None,
-        "palm_orientation_error_deg": mean(palm_err),
-        "lost_frames": len(lost),
-        "frames": min(len(poses), len(frames)),
-        "estimated_frames": len(px),
-    }
 
 
 def _flexion_error(poses: Sequence[NDArray[np.float64] | None], truth: Mapping[str, Any]):
@@ -147,14 +113,14 @@ def evaluate_refinement(
     finger the fraction of frames with regions whose regions hold the finger's whole
     true state (base point, plane rotation, angles, lengths).
     """
-    from .track import LOST_THRESHOLD, _best_pose
+    from .track import best_pose, pose_errors, summarise_errors
 
     true_lengths = np.asarray(truth["lengths"], float)
-    rough = [_best_pose(track, k, "smoothed") for k in range(len(track.frames))]
+    rough = [best_pose(track, k, "smoothed") for k in range(len(track.frames))]
     refined = _refined_poses(track, ref)
-    m_rough = _pose_errors(track.shape, rough, truth, LOST_THRESHOLD)
+    m_rough = summarise_errors(pose_errors(track.shape, rough, truth))
     m_rough["mean_flexion_error_deg"] = _flexion_error(rough, truth)
-    m_ref = _pose_errors(ref.refined_shape(), refined, truth, LOST_THRESHOLD)
+    m_ref = summarise_errors(pose_errors(ref.refined_shape(), refined, truth))
     m_ref["mean_flexion_error_deg"] = _flexion_error(refined, truth)
 
     final = ref.final_lengths()
@@ -725,7 +691,7 @@ def evaluate_known_joints(
 
 
 def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """The issue's criteria over runs: containment of the true lengths over every
+    """The combined system's criteria over runs: containment of the true lengths over every
     phalanx of every run, the mean final width against the initial, and per scenario
     whether the refined joint-angle error is below the rough one (means over seeds)."""
     inside = [

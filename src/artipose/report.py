@@ -49,6 +49,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .hand import FINGERS, FLEXION_NAMES
+
 __all__ = [
     "MAX_REPORT_FRAMES",
     "ReportFrame",
@@ -783,10 +785,7 @@ def write_report(
 
 # ----------------------------------------------------------------------------- stage 1
 
-_FLEXION = {
-    "thumb": ("thumb_cmc_flex", "thumb_mcp", "thumb_ip"),
-    **{f: (f"{f}_mcp_flex", f"{f}_pip", f"{f}_dip") for f in ("index", "middle", "ring", "little")},
-}
+_FLEXION = dict(zip(FINGERS, FLEXION_NAMES, strict=True))
 _UNITS = {"wrist (px)": "px", "palm orientation (deg)": "deg", "finger flexion (deg)": "deg"}
 _OVERLAY_NOTES = (
     "Overlay: the input in grey, the model's outline at the smoothed best path's pose in "

@@ -112,7 +112,6 @@ class TrackConfig:
     side: str = "right"
     palm_step_px: float = 1.5  # raster spacing of the palm search
     hand_step_px: float = 2.0  # raster spacing of the whole-hand check
-    finger_step_px: float = 2.0  # raster spacing of featureless fingers
     sigma_wrist: float = 0.05
     sigma_palm: tuple[float, float, float] = (0.07, 0.14, 0.09)  # phi, psi, chi
     sigma_flex: float = 0.30
@@ -497,7 +496,6 @@ class _Prediction:
 class _FingerPick:
     params: NDArray[np.float64]  # (4,) the finger's angles
     log_lik: float
-    log_prior: float
     scores: dict[str, float]
     feature: int  # protrusion index or -1
 
@@ -1548,10 +1546,7 @@ class RoughTracker:
             tips = pts[f][idx, 3, :2]
             chosen = _distinct(tips, cfg.distinct_tip * shape.palm_length, cfg.finger_choices)
             idx = idx[chosen]
-            lprior = grids[f][2]
-            return [
-                _FingerPick(grids[f][0][j], float(ll[j]), float(lprior[j]), sc(j), i) for j in idx
-            ]
+            return [_FingerPick(grids[f][0][j], float(ll[j]), sc(j), i) for j in idx]
 
         hands: list[list] = [[] for _ in range(n_p)]
         for p_i in range(n_p):

@@ -51,9 +51,11 @@ from .chain import ChainModel, StateLayout, _right_jacobian
 from .chaincut import ChainBox, cos_range, cut_chain_box
 from .ellipsoid import fuse_slab, predict_outer
 from .geometry import (
+    check_quaternion,
     matrix_from_quaternion,
     matrix_from_rotation_vector,
     quaternion_from_rotation_vector,
+    quaternion_identity,
     quaternion_multiply,
     skew,
 )
@@ -555,8 +557,8 @@ def initial_region(
     center = 0.5 * (upper + lower)
     shape = np.diag(st.n * half * half)
     zlo, zhi = _box_forms(st.G, lower, upper)
-    q = np.array([1.0, 0, 0, 0]) if orientation is None else np.asarray(orientation, float)
-    region = Region(center, shape, zlo, zhi, q / np.linalg.norm(q))
+    q = quaternion_identity() if orientation is None else check_quaternion(orientation)
+    region = Region(center, shape, zlo, zhi, q)
     region = _tighten_guides(st, region, config)
     if region is None:
         raise ValueError("the initial box and the constraints have no common point")

@@ -174,13 +174,15 @@ def _parent_frames(track: Track) -> list[int | None]:
 
 
 def _best_hypothesis(track: Track, k: int, which: str) -> Hypothesis | None:
-    """Frame ``k``'s hypothesis on the ``'smoothed'`` path or its ``'per_frame'`` best."""
+    """Frame ``k``'s hypothesis on the forward pass' ``'smoothed'`` path (``Track.best``;
+    a two-way track's path may take the frame from the backward pass instead,
+    :meth:`Track.path_hypothesis`) or its ``'per_frame'`` best."""
     fr = track.frames[k]
     j = track.best[k] if which == "smoothed" else 0
     return fr.hypotheses[j] if 0 <= j < len(fr.hypotheses) else None
 
 
-def _best_pose(track: Track, k: int, which: str) -> NDArray[np.float64] | None:
+def best_pose(track: Track, k: int, which: str) -> NDArray[np.float64] | None:
     """The pose of frame ``k`` on the ``'smoothed'`` path (:meth:`Track.path_pose`) or the
     ``'per_frame'`` best."""
     if which == "smoothed":
@@ -210,18 +212,21 @@ def _rotation_angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float
 # ----------------------------------------------------------------------------- metrics
 
 
-def _frame_errors(track: Track, truth: dict[str, Any], which: str) -> list[dict[str, Any]]:
-    """Per truth-matched frame: keypoint error px / rel, angle error, palm error (None
-    without an estimate)."""
+def frame_errors(track: Track, truth: dict[str, Any], which: str) -> list[dict[str, Any]]:
+    """:func:`pose_errors` of the track's ``'smoothed'`` path or ``'per_frame'`` best, on
+    the frames it shares with the truth."""
     n = min(len(track.frames), len(truth["frames"]))
-    poses = [_best_pose(track, k, which) if track.shape is not None else None for k in range(n)]
-    return _pose_rows(track.shape, poses, truth)
+    poses = [best_pose(track, k, which) if track.shape is not None else None for k in range(n)]
+    return pose_errors(track.shape, poses, truth)
 
 
-def _pose_rows(
+def pose_errors(
     shape: HandShape | None, poses: Sequence[NDArray[np.float64] | None], truth: dict[str, Any]
 ) -> list[dict[str, Any]]:
-    """:func:`_frame_errors` of a list of poses on ``shape`` (None: no estimate)."""
+    """Per frame of a list of poses on ``shape`` (None: no estimate) against the truth of
+    :func:`artipose.handsim.load_truth`: ``index``, the mean keypoint error ``px`` and
+    ``rel`` (over the palm length), the mean finger-angle error ``angle`` (degrees) and
+    the palm's rotation error ``palm`` (degrees); None where there is no estimate."""
     palm_length = float(truth["palm_length"])
     frames = truth["frames"]
     rows = []
@@ -243,7 +248,10 @@ def _pose_rows(
     return rows
 
 
-def _summarise(rows: list[dict[str, Any]], palm_length: float) -> dict[str, Any]:
+def summarise_errors(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The error keys of ``metrics.json`` over the rows of :func:`pose_errors`: means over
+    the frames with an estimate, and the lost frames (no estimate, or a keypoint error
+    above :data:`LOST_THRESHOLD` palm lengths)."""
     est = [r for r in rows if r["px"] is not None]
     lost = [r["index"] for r in rows if r["px"] is None or r["rel"] > LOST_THRESHOLD]
 
@@ -304,8 +312,8 @@ def evaluate_track(
         "lost_threshold_rel": LOST_THRESHOLD,
         "seconds_per_frame": float(np.mean(secs)) if secs else None,
         "candidates_per_frame": float(np.mean(cands)) if cands else None,
-        "smoothed": _summarise(_frame_errors(track, truth, "smoothed"), palm_length),
-        "per_frame": _summarise(_frame_errors(track, truth, "per_frame"), palm_length),
+        "smoothed": summarise_errors(frame_errors(track, truth, "smoothed")),
+        "per_frame": summarise_errors(frame_errors(track, truth, "per_frame")),
         **({"rotation_directions": directions} if directions is not None else {}),
     }
 
@@ -363,11 +371,11 @@ def rotation_directions(track: Track, truth: dict[str, Any]) -> dict[str, Any] |
     last_wrong = wrong_at[-1] if wrong_at else None
 
     def wrong_frames(which: str) -> list[int]:
-        start = _best_pose(track, first, which)
+        start = best_pose(track, first, which)
         psi0 = psi_reported if start is None else float(start[3])
         out = []
         for k in range(len(track.frames)):
-            pose = _best_pose(track, k, which)
+            pose = best_pose(track, k, which)
             if pose is not None and way(pose, psi0) == -1:
                 out.append(k)
         return out
@@ -577,7 +585,7 @@ def _overlays(
             if k >= n:
                 break
             image = _fit_image(frame.image, size)
-            pose = _best_pose(track, k, "smoothed") if track.shape is not None else None
+            pose = best_pose(track, k, "smoothed") if track.shape is not None else None
             model = kp = None
             if pose is not None:
                 model = render_masks(track.shape, pose, window)[0]
@@ -775,7 +783,7 @@ def run_track(
         metrics["side"] = cfg.side
         write_json(out / "metrics.json", metrics)
         written.append("metrics.json")
-        rows = {w: _frame_errors(track, truth, w) for w in ("smoothed", "per_frame")}
+        rows = {w: frame_errors(track, truth, w) for w in ("smoothed", "per_frame")}
         _write_csv(out / "metrics.csv", track, rows)
         written.append("metrics.csv")
         _plot_errors(out / "errors.png", rows, [fr.status for fr in track.frames], title)

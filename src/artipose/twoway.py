@@ -201,10 +201,10 @@ SUMMARY_KEYS = ("mean_keypoint_error_rel", "lost_frames", "lost_frame_indices")
 def _errors(shape, poses: Sequence[NDArray[np.float64] | None], truth: dict[str, Any]):
     """The :data:`SUMMARY_KEYS` of stage 1's metrics for a list of poses, and (T,) each
     pose's keypoint error in true palm lengths (inf where None)."""
-    from .track import _pose_rows, _summarise
+    from .track import pose_errors, summarise_errors
 
-    rows = _pose_rows(shape, poses, truth)
-    summary = _summarise(rows, float(truth["palm_length"]))
+    rows = pose_errors(shape, poses, truth)
+    summary = summarise_errors(rows)
     rel = np.array([np.inf if r["rel"] is None else r["rel"] for r in rows])
     return {key: summary[key] for key in SUMMARY_KEYS}, rel
 
