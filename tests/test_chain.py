@@ -122,6 +122,21 @@ def test_link_lengths_are_preserved(seed, links, space, root, velocities):
     np.testing.assert_allclose(X[0], np.concatenate([t, [0.0]]), atol=1e-12)
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=SEEDS, links=st.integers(1, 5), velocities=st.booleans())
+def test_theta_star_rows_give_each_link_direction(seed, links, velocities):
+    """``theta_star_rows() @ x`` is the direction of links 2..n in the chain's plane, read
+    off the joint positions (2d: image axis u and depth)."""
+    model, layout, x, _, _ = make_case(seed, links, "2d", "free", velocities)
+    rows = layout.theta_star_rows()
+    assert rows.shape == (links - 1, layout.size)
+    X = model.joint_positions(x, layout)
+    d = np.diff(X, axis=0)[1:]  # links 2..n
+    direction = np.arctan2(d[:, 1], d[:, 0])
+    wrapped = (rows @ x - direction + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=SEEDS, links=st.integers(1, 5), root=st.sampled_from(["fixed", "free"]))
 def test_2d_image_coordinate_and_depth_explicit_loop(seed, links, root):

@@ -15,6 +15,8 @@ from artipose.render import (
     _render_masks_dense,
     batch_window,
     palm_window,
+    part_label,
+    projected_axes,
     render_labels,
     render_masks,
 )
@@ -150,6 +152,29 @@ def test_labels_agree_with_masks_and_depth_order():
     bent[0, 9:] = np.tile(np.deg2rad([90.0, 0.0, 90.0, 60.0]), 4)
     lab2, _ = render_labels(shape, bent, win)
     assert (lab2 == PALM).sum() < (lab == PALM).sum()
+
+
+def test_part_labels_and_projected_axes_name_the_phalanges():
+    """Each phalanx's label (part_label) covers the pixels nearest its own projected axis
+    segment (projected_axes), on an open hand whose fingers overlap nothing."""
+    shape = default_hand(30.0)
+    pose = np.zeros((1, POSE_SIZE))
+    pose[0, :2] = (60.0, 70.0)
+    win = batch_window(shape, pose, step=1.0)
+    lab, _ = render_labels(shape, pose, win)
+    axes = projected_axes(shape, pose)  # (1, 5, 4, 2): base, two joints, tip
+    assert axes.shape == (1, 5, 4, 2)
+    start, end, _ = finger_segments(shape, pose)
+    np.testing.assert_allclose(axes[0, :, :3], start[0, :, :2].reshape(5, 3, 2))
+    np.testing.assert_allclose(axes[0, :, 1:], end[0, :, :2].reshape(5, 3, 2))
+    labels = sorted({part_label(f, s) for f in range(5) for s in range(3)})
+    assert labels == list(range(PALM + 1, PALM + 16))  # 15 labels after the palm's
+    u, v = win.points()
+    for f in range(1, 5):  # fingers 2-5 (the thumb lies over the palm's edge)
+        a, b = axes[0, f, 2], axes[0, f, 3]  # the distal phalanx: over nothing else
+        mid = 0.5 * (a + b)
+        j, i = np.argmin(np.abs(u - mid[0])), np.argmin(np.abs(v - mid[1]))
+        assert lab[0, i, j] == part_label(f, 2), f
 
 
 # ---------------------------------------------------------------------------------------

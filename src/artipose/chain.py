@@ -67,6 +67,16 @@ class StateLayout:
                 f"unknown parameter {name!r}; known: {', '.join(self.names)}"
             ) from None
 
+    def theta_star_rows(self) -> NDArray[np.float64]:
+        """Rows ``a`` (n - 1, size), one per cumulative angle ``θ*_i`` of ``i = 2..n``,
+        with ``a @ x = θ*_i = θ_1 + ... + θ_i`` (the direction of link ``i`` in the
+        plane)."""
+        n = self.theta.stop - self.theta.start
+        rows = np.zeros((max(n - 1, 0), self.size))
+        for i in range(2, n + 1):
+            rows[i - 2, self.theta.start : self.theta.start + i] = 1.0
+        return rows
+
     def is_angle(self) -> NDArray[np.bool_]:
         """Mask (size,) of the entries measured in rad (ω, θ, θ̇)."""
         mask = np.zeros(self.size, dtype=bool)

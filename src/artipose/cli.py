@@ -150,15 +150,6 @@ def _plot_order(names: Sequence[str], links: int) -> list[str]:
     return out
 
 
-def _cumulative_rows(names: Sequence[str], links: int) -> NDArray[np.float64]:
-    """Rows ``a`` (links - 1, n) with ``a @ x = θ*_i`` for ``i = 2..links``."""
-    rows = np.zeros((max(links - 1, 0), len(names)))
-    for i in range(2, links + 1):
-        for k in range(1, i + 1):
-            rows[i - 2, names.index(f"theta{k}")] = 1.0
-    return rows
-
-
 def _summary_head(frames: NDArray[np.int64], elapsed: float) -> dict[str, Any]:
     """The frame range and time per frame, shared by both methods' summary.json."""
     return {
@@ -344,7 +335,7 @@ def _refine_ekf(args, spec, model, obs):
                 item["orientation"] = [float(v) for v in hyp.orientation]
 
     # the best hypothesis, with the cumulative angles θ*_2..θ*_n and their std
-    A = _cumulative_rows(names, model.links)
+    A = problem.layout.theta_star_rows()
     best = [h[0].gaussian for h in track.hypotheses]
     star = [f"theta_star{i}" for i in range(2, model.links + 1)]
     all_names = names + star

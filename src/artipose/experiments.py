@@ -298,16 +298,9 @@ def _ekf_sequence(seed: int) -> tuple[ChainSequence, NDArray, NDArray, ekf.EKFPr
     return seq, mean, std, ekf_problem(TABLE_41_RULES, acceleration_std=0.01)
 
 
-def _theta_star_row(lay, i: int) -> NDArray[np.float64]:
-    """Row ``a`` with ``a^T x = θ*_i``, the direction of link ``i`` in the plane."""
-    a = np.zeros(lay.size)
-    a[lay.theta.start : lay.theta.start + i] = 1.0
-    return a
-
-
 def _ekf_metrics(track: EKFTrack, truth: NDArray) -> dict:
     names = track.names
-    held = track.held(truth, _theta_star_row(track.problem.layout, 3))
+    held = track.held(truth, track.problem.layout.theta_star_rows()[1])
     mean, std = track.best()
     lay = track.problem.layout
     errors = {
@@ -607,7 +600,7 @@ def run_ekf_vs_ellipsoid(seed: int, out: Path | None) -> dict:
     eproblem = ekf_problem(TABLE_51_RULES, acceleration_std=0.01)
     etrack = run_ekf(eproblem, mean, std, seq_g.points, config=ekf.EKFConfig(beam=4, mirror=True))
     etruth = _truth_states(seq_g, True)
-    eheld = etrack.held(etruth, _theta_star_row(lay, 3))
+    eheld = etrack.held(etruth, lay.theta_star_rows()[1])
     r3 = lay.r.start + 2
     end_of_vibration = etrack.hypotheses[89][0].gaussian
     seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)

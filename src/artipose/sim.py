@@ -19,7 +19,6 @@ from .chain import ChainModel
 __all__ = [
     "ChainSequence",
     "smooth_motion",
-    "sinusoid_motion",
     "keyframe_motion",
     "rotation_motion",
     "observe",
@@ -168,43 +167,6 @@ def make_sequence(
     """Bundle a motion with its observations (see :func:`observe`)."""
     noisy, clean = observe(model, theta, r, **observe_kwargs)
     return ChainSequence(model, np.asarray(theta, float), np.asarray(r, float), noisy, clean)
-
-
-def sinusoid_motion(
-    frames: int,
-    ranges: ArrayLike,
-    *,
-    max_step: float = 0.08,
-    coupled: dict[int, tuple[int, float]] | None = None,
-    rng: int | np.random.Generator | None = None,
-) -> NDArray[np.float64]:
-    """Varied smooth motion sweeping each joint through its range.
-
-    Each angle is ``mid + amp sin(2π f t + φ)`` over ``ranges`` (n, 2) (rad),
-    with random phase and a random frequency low enough that no angle changes
-    by more than ``max_step`` per frame. ``coupled = {j: (i, a)}`` makes
-    joint ``j`` follow joint ``i`` within ``±a`` (``|θ_i - θ_j| <= a``, e.g.
-    ``a < π/6`` for the thesis' ``|θ2 - θ3| <= π/6``), clipped to its range.
-
-    Returns (frames, n) angles, rad.
-    """
-    rng = np.random.default_rng(rng)
-    ranges = np.asarray(ranges, dtype=float)
-    n = ranges.shape[0]
-    coupled = coupled or {}
-    t = np.arange(frames)[:, None]
-    mid = ranges.mean(axis=1)
-    amp = 0.5 * (ranges[:, 1] - ranges[:, 0])
-    share = np.array([0.5 if j in coupled else 1.0 for j in range(n)])
-    f_max = share * max_step / (2 * np.pi * np.maximum(amp, 1e-9))
-    f = f_max * rng.uniform(0.55, 0.95, size=n)
-    phase = rng.uniform(0, 2 * np.pi, size=n)
-    theta = mid + amp * np.sin(2 * np.pi * f * t + phase)
-    for j, (i, a) in coupled.items():
-        g = 0.5 * max_step / (2 * np.pi * a) * rng.uniform(0.55, 0.95)
-        wobble = a * np.sin(2 * np.pi * g * t[:, 0] + rng.uniform(0, 2 * np.pi))
-        theta[:, j] = np.clip(theta[:, i] + wobble, ranges[j, 0], ranges[j, 1])
-    return theta
 
 
 def keyframe_motion(

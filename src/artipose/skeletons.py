@@ -39,7 +39,6 @@ __all__ = [
     "SKELETONS",
     "FINGER_TABLES",
     "get_skeleton",
-    "chain_names",
     "load_constraints",
     "finger_rules",
 ]
@@ -225,12 +224,6 @@ def get_skeleton(name: str) -> Skeleton:
         return SKELETONS[name]
     except KeyError:
         raise ValueError(f"unknown skeleton {name!r}; known: {', '.join(SKELETONS)}") from None
-
-
-def chain_names(skeleton: str | Skeleton) -> tuple[str, ...]:
-    """Names of the chains of a skeleton, in order."""
-    sk = get_skeleton(skeleton) if isinstance(skeleton, str) else skeleton
-    return tuple(c.name for c in sk.chains)
 
 
 def _read_toml(path: str) -> dict:
