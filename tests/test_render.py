@@ -7,13 +7,13 @@ from hypothesis import strategies as st
 
 from artipose.hand import POSE_SIZE, default_hand, finger_segments, palm_rotation, pose_limits
 from artipose.render import (
-    _MARGIN32,
-    _MARGIN64,
     PALM,
+    SPAN_MARGIN32,
+    SPAN_MARGIN64,
     Window,
-    _halfplane_spans,
     _render_masks_dense,
     batch_window,
+    halfplane_spans,
     palm_window,
     part_label,
     projected_axes,
@@ -218,7 +218,7 @@ def test_masks_equal_the_dense_test_bit_for_bit(seed):
             )
 
 
-@pytest.mark.parametrize("rel", [_MARGIN32, _MARGIN64])
+@pytest.mark.parametrize("rel", [SPAN_MARGIN32, SPAN_MARGIN64])
 @pytest.mark.parametrize("seed", range(4))
 def test_halfplane_spans_bound_the_passing_pixels(rel, seed):
     """Inner spans hold only pixels that pass every constraint by the margin, outer spans
@@ -235,7 +235,7 @@ def test_halfplane_spans_bound_the_passing_pixels(rel, seed):
     c[:, 2] = 1e-8
     u = 0.5 + 1.5 * np.arange(50)
     v = -3.0 + 1.5 * np.arange(45)
-    lo_in, hi_in, lo_out, hi_out = _halfplane_spans(a, b, c, u, v, rel)
+    lo_in, hi_in, lo_out, hi_out = halfplane_spans(a, b, c, u, v, rel)
     value = (a[:, :, None, None] * u + b[:, :, None, None] * v[:, None]) - c[..., None, None]
     mu = rel * (np.abs(a) * np.abs(u).max() + np.abs(b) * np.abs(v).max() + np.abs(c))
     sure = (value <= -0.5 * mu[..., None, None]).all(axis=1)  # (N, H, W)

@@ -32,7 +32,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from .geometry import matrix_from_quaternion, matrix_from_rotation_vector, skew
 
-__all__ = ["ChainModel", "StateLayout", "cumulative_matrix"]
+__all__ = [
+    "ChainModel",
+    "StateLayout",
+    "cumulative_matrix",
+    "right_jacobian",
+]
 
 
 def cumulative_matrix(n: int) -> NDArray[np.float64]:
@@ -228,7 +233,7 @@ class ChainModel:
             dp_dr = dp_dr @ plane.T
             link_vecs = np.stack([r * c, r * s], axis=-1) @ plane.T  # world link vectors
             # d(R(q) exp(ω) s)/dω = -R(q) exp(ω) [s]x J_r(ω), s in the rotated plane coordinates
-            jr = _right_jacobian(omega)
+            jr = right_jacobian(omega)
             q = np.asarray([1.0, 0, 0, 0] if orientation is None else orientation, dtype=float)
             rq = matrix_from_quaternion(q / np.linalg.norm(q))
             re = matrix_from_rotation_vector(omega)
@@ -271,7 +276,7 @@ class ChainModel:
         return np.concatenate([Jm, Jrho[:, None, :]], axis=1)
 
 
-def _right_jacobian(omega: NDArray[np.float64]) -> NDArray[np.float64]:
+def right_jacobian(omega: NDArray[np.float64]) -> NDArray[np.float64]:
     """Right Jacobian of SO(3): ``exp(ω + δ) ≈ exp(ω) exp(J_r(ω) δ)``."""
     a = float(np.linalg.norm(omega))
     K = skew(omega)

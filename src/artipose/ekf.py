@@ -68,7 +68,7 @@ from .geometry import (
     quaternion_identity,
     quaternion_multiply,
 )
-from .truncation import _SKIP_DISTANCE, Gaussian, standard_truncated_moments
+from .truncation import SKIP_DISTANCE, Gaussian, standard_truncated_moments
 
 __all__ = ["EKFConfig", "EKFProblem", "Hypothesis", "initial_hypothesis", "predict", "step"]
 
@@ -386,7 +386,7 @@ def _truncate(problem: EKFProblem, g: Gaussian) -> tuple[Gaussian, NDArray[np.fl
     faces = problem._faces
     mean = cov = None  # the working copies, made at the first cut
     for k in (-c).argsort().tolist():
-        if dist[k] > _SKIP_DISTANCE:
+        if dist[k] > SKIP_DISTANCE:
             continue  # cuts less than 1e-15 of the mass (as truncate_all)
         if cov is None:
             # Fortran order: the BLAS rank-one update below works in place on it; the
@@ -400,7 +400,7 @@ def _truncate(problem: EKFProblem, g: Gaussian) -> tuple[Gaussian, NDArray[np.fl
             continue
         sk = math.sqrt(s2)
         ck = (bk - sum([w * mean.item(i) for i, w in nz])) / sk
-        if ck > _SKIP_DISTANCE:
+        if ck > SKIP_DISTANCE:
             continue
         mu, var = standard_truncated_moments(ck)
         mean += (mu / sk) * q

@@ -20,13 +20,13 @@ from scipy import ndimage
 from . import kernels
 from .hand import HandShape
 from .render import (
-    _MARGIN32,
-    _ambiguous,
-    _halfplane_spans,
+    SPAN_MARGIN32,
     batch_window,
+    halfplane_spans,
     palm_halfplanes,
     palm_window,
     sample_mask,
+    uncertain_pixels,
 )
 from .silhouette import Protrusion
 
@@ -292,7 +292,7 @@ def palm_overhang(
     (palm only) at spacing ``step``, with the plate's half-planes tested in float32 at the
     grid points outside the silhouette, the only ones that can overhang. The test is
     evaluated only where its outcome is not already known from the plate's span in each
-    pixel row (:func:`~artipose.render._halfplane_spans`); inside the spans the points are
+    pixel row (:func:`~artipose.render.halfplane_spans`); inside the spans the points are
     counted from running sums along the rows. The grid is that of
     :func:`~artipose.render.batch_window`, cut to the plates
     (:func:`~artipose.render.palm_window`): a plate's points and their neighbours lie
@@ -308,13 +308,13 @@ def palm_overhang(
     normals = normals.astype(np.float32)
     tol = np.float32(1e-9 * shape.palm_length)
     bounds = (offsets + tol).astype(np.float32)  # (N, M)
-    lo_in, hi_in, lo_out, hi_out = _halfplane_spans(
+    lo_in, hi_in, lo_out, hi_out = halfplane_spans(
         normals[..., 0].astype(float),
         normals[..., 1].astype(float),
         bounds.astype(float),
         pu.astype(float),
         pv.astype(float),
-        _MARGIN32,
+        SPAN_MARGIN32,
     )
     h = len(v)
     rows = np.arange(h)[None]
@@ -325,7 +325,7 @@ def palm_overhang(
         run = np.zeros((h, len(u) + 1), np.intp)
         np.cumsum(flags, axis=1, out=run[:, 1:])
         total += np.where(inner, run[rows, hi_in + 1] - run[rows, lo_in], 0).sum(axis=1)
-    key, col = _ambiguous(lo_in, hi_in, lo_out, hi_out)
+    key, col = uncertain_pixels(lo_in, hi_in, lo_out, hi_out)
     n, row = np.divmod(key, h)
     keep = outside[row, col]
     n, row, col = n[keep], row[keep], col[keep]

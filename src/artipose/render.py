@@ -45,6 +45,10 @@ __all__ = [
     "projected_keypoints",
     "projected_axes",
     "forearm_segment",
+    "halfplane_spans",
+    "uncertain_pixels",
+    "SPAN_MARGIN32",
+    "SPAN_MARGIN64",
 ]
 
 PALM = 1
@@ -193,14 +197,14 @@ def _palm_inside(
 # span). The masks are therefore the dense ones, bit for bit.
 # ---------------------------------------------------------------------------------------
 
-# Relative margins of the spans (see _halfplane_spans): far above the rounding error of
+# Relative margins of the spans (see halfplane_spans): far above the rounding error of
 # ``a u + b v`` in float32 (2^-23) and float64 (2^-52), and of the span arithmetic itself.
-_MARGIN32 = 2.0**-16
-_MARGIN64 = 2.0**-40
+SPAN_MARGIN32 = 2.0**-16
+SPAN_MARGIN64 = 2.0**-40
 _CAPSULE_MARGIN = 1.0  # px added to a capsule's radius for its outer span
 
 
-def _halfplane_spans(
+def halfplane_spans(
     a: NDArray[np.float64],
     b: NDArray[np.float64],
     c: NDArray[np.float64],
@@ -272,7 +276,7 @@ def _halfplane_spans(
     return spans[0], spans[1], spans[2], spans[3]
 
 
-def _ambiguous(
+def uncertain_pixels(
     lo_in: NDArray[np.intp],
     hi_in: NDArray[np.intp],
     lo_out: NDArray[np.intp],
@@ -313,7 +317,7 @@ def _palm_spans(
     bounds (N, M))."""
     dirs, offsets = palm_halfplanes(shape, poses)
     bounds = offsets + 1e-9 * shape.palm_length
-    spans = _halfplane_spans(dirs[..., 0], dirs[..., 1], bounds, u, v, _MARGIN64)
+    spans = halfplane_spans(dirs[..., 0], dirs[..., 1], bounds, u, v, SPAN_MARGIN64)
     return spans, dirs, bounds
 
 
@@ -325,7 +329,7 @@ def _palm_fill(
     (lo_in, hi_in, lo_out, hi_out), dirs, bounds = _palm_spans(shape, poses, u, v)
     cols = np.arange(len(u))
     mask = (cols >= lo_in[..., None]) & (cols <= hi_in[..., None])
-    key, col = _ambiguous(lo_in, hi_in, lo_out, hi_out)
+    key, col = uncertain_pixels(lo_in, hi_in, lo_out, hi_out)
     if key.size:
         n, row = np.divmod(key, len(v))
         ok = np.ones(key.size, bool)
@@ -449,7 +453,7 @@ def render_masks(
     (0: none); ``single``: test the capsules in float32 (pixels within about 1e-4 px of a
     rim may differ from the float64 test).
 
-    Each part's test is evaluated only near the part (see :func:`_halfplane_spans` and
+    Each part's test is evaluated only near the part (see :func:`halfplane_spans` and
     :func:`_capsule_spans`); the masks are those of the dense test of every pixel.
     """
     p = np.atleast_2d(np.asarray(poses, float))

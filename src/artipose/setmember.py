@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from . import kernels
-from .chain import ChainModel, StateLayout, _right_jacobian
+from .chain import ChainModel, StateLayout, right_jacobian
 from .chaincut import ChainBox, cos_range, cut_chain_box
 from .ellipsoid import fuse_slab, predict_outer
 from .geometry import (
@@ -393,7 +393,9 @@ def _derive(problem: ChainProblem) -> _Static:
 def region_contains_point(
     problem: ChainProblem, region: Region, x: ArrayLike, tol: float = 1e-7
 ) -> bool:
-    """Whether the state ``x`` (n,) lies in the region (ellipsoid and guides both)."""
+    """Whether the state ``x`` (n,) lies in the region (ellipsoid and guides both): the
+    guides with a relative tolerance ``tol`` (of ``max(1, |G x|)``), the ellipsoid with
+    ``(x - c)^T P^-1 (x - c) <= 1 + 1e-6``."""
     x = np.asarray(x, dtype=float)
     st = _static(problem)
     z = st.G @ x
@@ -655,7 +657,7 @@ def _mode_gradient(
     full = rq @ re
     row = _image_rows(full, k)
     g = float(row @ p)
-    d_omega = -_image_rows(full @ skew(p) @ _right_jacobian(alpha[:3]), k)
+    d_omega = -_image_rows(full @ skew(p) @ right_jacobian(alpha[:3]), k)
     return g, np.concatenate([d_omega, [float(row @ dp)]])
 
 
@@ -1080,8 +1082,10 @@ def _initial_joints(problem: ChainProblem, region: Region, points) -> NDArray[np
     return J
 
 
-def _link_box_range(problem: ChainProblem, st: _Static, region: Region, link: int, k: int):
-    """Bounds of the link's image component ``r_i g_k(α)`` over the region's guides."""
+def _link_box_range(problem: ChainProblem, st: _Static, region: Region, link: int):
+    """Bounds of any image component of the link vector over the region's guides: in 2d
+    (one component) ``r_i cos θ*_i``; in 3d ``±max |r_i|``, since the plane's orientation
+    is not bounded here."""
     zi = st.mode_z[link - 1]
     r_lo, r_hi = float(region.lower[zi[-1]]), float(region.upper[zi[-1]])
     if problem.model.space == "3d":
@@ -1100,7 +1104,7 @@ def _joint_range(problem, st, region: Region, J, i: int, k: int) -> tuple[float,
     if i == 0:
         return float(lo), float(hi)
     plo, phi = _joint_range(problem, st, region, J, i - 1, k)
-    llo, lhi = _link_box_range(problem, st, region, i, k)
+    llo, lhi = _link_box_range(problem, st, region, i)
     return max(float(lo), plo + llo), min(float(hi), phi + lhi)
 
 

@@ -29,10 +29,11 @@ __all__ = [
     "truncate",
     "truncate_interval",
     "truncate_all",
+    "SKIP_DISTANCE",
 ]
 
 _SQRT_2_OVER_PI = math.sqrt(2.0 / math.pi)
-_SKIP_DISTANCE = 8.0  # faces further than 8σ from the mean cut less than 1e-15 of the mass
+SKIP_DISTANCE = 8.0  # faces further than 8σ from the mean cut less than 1e-15 of the mass
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ def truncate(g: Gaussian, phi: ArrayLike, b: float) -> Gaussian:
         return g
     s = math.sqrt(s2)
     c = (b - float(phi @ g.mean)) / s
-    if c > _SKIP_DISTANCE:
+    if c > SKIP_DISTANCE:
         return g
     mu, var = standard_truncated_moments(c)
     return _rank_one(g, phi, s, mu, var)
@@ -150,7 +151,7 @@ def truncate_all(g: Gaussian, phi: ArrayLike, b: ArrayLike) -> tuple[Gaussian, N
     s = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", phi, g.cov, phi), 1e-300))
     c = (b - phi @ g.mean) / s
     for k in np.argsort(-c):
-        if c[k] > _SKIP_DISTANCE:
+        if c[k] > SKIP_DISTANCE:
             continue
         g = truncate(g, phi[k], b[k])
     return g, c
