@@ -236,9 +236,7 @@ def _default_rules(finger: int) -> list[str]:
     ]
 
 
-def _problem(
-    finger: int, rules: Sequence[str], palm: float, config: HandRefineConfig
-) -> ChainProblem:
+def _problem(rules: Sequence[str], palm: float, config: HandRefineConfig) -> ChainProblem:
     model = ChainModel(3, "3d", "free")
     names = model.layout(False).names
     cons = parse_rules(list(rules), names)
@@ -368,7 +366,7 @@ def refine_hand(
     shape = track.shape
     palm = shape.palm_length
     problems = [
-        _problem(f, (rules or {}).get(name, _default_rules(f)), palm, config)
+        _problem((rules or {}).get(name, _default_rules(f)), palm, config)
         for f, name in enumerate(FINGERS)
     ]
     lim = pose_limits()
@@ -391,7 +389,7 @@ def refine_hand(
             if not current[f]:
                 if o is None:
                     continue
-                current[f] = _start(problem, shape, hyp.pose, f, o, init[f], lim, config)
+                current[f] = _start(problem, shape, hyp.pose, f, init[f], lim, config)
             current[f] = step(
                 problem,
                 current[f],
@@ -493,7 +491,6 @@ def _start(
     shape: HandShape,
     pose: NDArray[np.float64],
     finger: int,
-    obs: FingerObservation,
     lengths: NDArray[np.float64],
     lim: NDArray[np.float64],
     config: HandRefineConfig,
@@ -555,7 +552,7 @@ def refine_known_joints(
     points[:, :, ~seen] = np.nan
     out = np.array(lengths, dtype=float)
     for f, name in enumerate(FINGERS):
-        problem = _problem(f, (rules or {}).get(name, _default_rules(f)), palm, config)
+        problem = _problem((rules or {}).get(name, _default_rules(f)), palm, config)
         lay = problem.layout
         lo = np.empty(lay.size)
         hi = np.empty(lay.size)

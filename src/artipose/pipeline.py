@@ -204,7 +204,7 @@ def _depth_ranges(ref: HandRefinement, k: int, samples: int = 128) -> NDArray[np
     return out
 
 
-def _refined_json(track: Track, ref: HandRefinement, truth: Mapping[str, Any] | None):
+def _refined_json(ref: HandRefinement, truth: Mapping[str, Any] | None):
     fingers = []
     final = ref.final_lengths()
     for f, ft in enumerate(ref.fingers):
@@ -242,7 +242,7 @@ def _refined_json(track: Track, ref: HandRefinement, truth: Mapping[str, Any] | 
     }
 
 
-def _keypoints_json(track: Track, ref: HandRefinement, refined) -> tuple[dict, str]:
+def _keypoints_json(ref: HandRefinement, refined) -> tuple[dict, str]:
     shape = ref.refined_shape()
     rows = []
     buf = io.StringIO()
@@ -498,10 +498,10 @@ def run_pipeline(
     truth = load_truth(tpath) if tpath is not None else None
 
     written = [f"stage1/{name}" for name in stage1.written]
-    write_json(out / "refined.json", _refined_json(track, ref, truth))
+    write_json(out / "refined.json", _refined_json(ref, truth))
     written.append("refined.json")
     refined = _refined_poses(track, ref)
-    doc, table = _keypoints_json(track, ref, refined)
+    doc, table = _keypoints_json(ref, refined)
     write_json(out / "keypoints.json", doc)
     with atomic_path(out / "keypoints.csv") as tmp:
         tmp.write_text(table)

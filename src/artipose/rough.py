@@ -1254,7 +1254,7 @@ class RoughTracker:
         return ok
 
     # -- fingers ---------------------------------------------------------------------------
-    def _finger_grids(self, palms, gen, preds, steps_by_pred, f: int):
+    def _finger_grids(self, gen, preds, steps_by_pred, f: int):
         """Finger ``f``'s candidates for every palm: angles (G, 4), owning palm (G,),
         log prior under the palm's prediction (G,), and the cell half-widths per palm (P, 4)."""
         cfg, lim, sig = self.config, self._limits, self._sigma
@@ -1500,7 +1500,7 @@ class RoughTracker:
         n_p = len(palms)
         rot = palm_rotation(palms[:, 2:5])
         wrists = palms[:, :2]
-        grids = [self._finger_grids(palms, gen, preds, steps_by_pred, f) for f in range(5)]
+        grids = [self._finger_grids(gen, preds, steps_by_pred, f) for f in range(5)]
         pts = [finger_chain(shape, rot[g[1]], wrists[g[1]], f, g[0]) for f, g in enumerate(grids)]
         ideals = []
         for f in range(5):

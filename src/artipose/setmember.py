@@ -523,7 +523,7 @@ def _fuse_guides(st: _Static, region: Region, config: SetMemberConfig) -> Region
 
 
 def _fuse_constraints(
-    problem: ChainProblem, st: _Static, region: Region, config: SetMemberConfig
+    problem: ChainProblem, region: Region, config: SetMemberConfig
 ) -> Region | None:
     for k in range(problem.phi.shape[0]):
         r = _fuse_interval(region, problem.phi[k], -math.inf, float(problem.b[k]), config)
@@ -565,7 +565,7 @@ def initial_region(
     if region is None:
         raise ValueError("the initial box and the constraints have no common point")
     for _ in range(config.passes):
-        region = _fuse_constraints(problem, st, region, config)
+        region = _fuse_constraints(problem, region, config)
         if region is None:
             raise ValueError("the initial box and the constraints have no common point")
         region = _fuse_guides(st, region, config)
@@ -871,7 +871,7 @@ def _linearisation_point(
 
 
 def _mode_linear(
-    model: ChainModel, region: Region, k: Component, eta: NDArray[np.float64], y: float
+    model: ChainModel, region: Region, k: Component, eta: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], float]:
     """Linearisation of ``h* = r g_k(α)`` at ``eta``: the normal ``m`` (a+1,) and ``h*(eta)``."""
     a = eta.shape[0] - 1
@@ -976,7 +976,7 @@ def _apply_mode_observation(
                 eta = cT
         # signed errors to the linearised plane at both ends of every sample's r-interval
         # (eq. 5.23), the r-interval itself and the link's image component, widened together
-        m, h0 = _mode_linear(model, region, k, eta, y)
+        m, h0 = _mode_linear(model, region, k, eta)
         al = samples.alpha[sel]
         rl, rh = samples.r_lo[sel], samples.r_hi[sel]
         base = y - h0 - (al - eta[:a]) @ m[:a]
@@ -1239,7 +1239,7 @@ def update_regions(
             nxt: list[Region] = []
             for reg in regions:
                 nxt.extend(_apply_item(problem, st, reg, item, config))
-            regions = _cap(problem, st, nxt, config)
+            regions = _cap(st, nxt, config)
             if not regions:
                 return []
         nxt = []
@@ -1248,7 +1248,7 @@ def update_regions(
             if ip == 0:
                 # the constraints as slabs once per frame; later passes cut the guides only
                 # (the ellipsoid changes, the final bounds do not: measured to 1e-8 px)
-                r = _fuse_constraints(problem, st, reg, config)
+                r = _fuse_constraints(problem, reg, config)
                 r = None if r is None else _fuse_guides(st, r, config)
             r = None if r is None else _tighten_guides(st, r, config)
             if r is not None and cut and ip == config.passes - 1:
@@ -1383,7 +1383,7 @@ def _pair_cost(a: Region, b: Region) -> tuple[float, float]:
     return float(np.sum(np.log(ratio))), float(np.max(ratio))
 
 
-def _cap(problem, st, regions: list[Region], config: SetMemberConfig) -> list[Region]:
+def _cap(st, regions: list[Region], config: SetMemberConfig) -> list[Region]:
     """The merge rules of sec. 5.6 on a list of regions.
 
     A region contained in another is dropped; two regions that have become
@@ -1457,7 +1457,7 @@ def step(
     if not out:
         # rule 3: nothing consistent with the observation — treat it as an outlier
         return predicted
-    out = _cap(problem, st, out, config)
+    out = _cap(st, out, config)
     if problem.model.space == "3d":
         out = [_recentre_orientation(problem, r) for r in out]
     return out
