@@ -230,6 +230,36 @@ def test_mp4_of_a_moving_disk(tmp_path: Path) -> None:
     assert truth_path(video) == tmp_path / "truth.json"
 
 
+def test_a_range_of_frames_of_a_folder_or_a_video(tmp_path: Path) -> None:
+    """``select`` reads the frames of a range only, numbered from its start, the names
+    the input's; the count follows; a range past the end reads nothing."""
+    shape = (48, 64)
+    disks = [disk(shape, (24, 10 + 6 * k), 6) for k in range(7)]
+    video = tmp_path / "clip.mp4"
+    write_mp4(video, [d.astype(np.uint8) * 255 for d in disks])
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k, d in enumerate(disks):
+        iio.imwrite(folder / f"{k:04d}.png", d.astype(np.uint8) * 255)
+    for src, names in (
+        (video, [f"frame {k}" for k in range(7)]),
+        (folder, [f"{k:04d}.png" for k in range(7)]),
+    ):
+        for select in (range(2, 5), range(4, 7), range(5, 10**9), range(0, 1)):
+            got = list(read_frames(src, select=select))
+            want = list(range(7))[select.start : select.stop]
+            assert [f.index for f in got] == list(range(len(want)))
+            assert [f.name for f in got] == [names[k] for k in want]
+            for f, k in zip(got, want, strict=True):  # the frame's own content
+                rows, cols = np.nonzero(f.mask)
+                assert abs(cols.mean() - (10 + 6 * k)) < 0.5
+            assert count_frames(src, select=select) == len(want)
+        assert list(read_frames(src, select=range(9, 12))) == []
+        assert count_frames(src, select=range(9, 12)) == 0
+    with pytest.raises(ValueError, match="step 1"):
+        read_frames(folder, select=range(0, 6, 2))
+
+
 def test_partial_read_of_a_video_stops_cleanly(tmp_path: Path) -> None:
     video = tmp_path / "long.mp4"
     write_mp4(video, [np.full((32, 32), 10 * k, np.uint8) for k in range(20)])

@@ -94,6 +94,42 @@ def small_dir(seq, tmp_path_factory) -> Path:
 # ------------------------------------------------------------------------------ the run
 
 
+def test_a_frame_range_tracks_as_a_folder_of_those_frames(sim_dir, tmp_path):
+    """--frame-range 1-4 gives the track, the metrics and the overlays of a folder that
+    holds only frames 1-4 and their truth; the outputs name the input's frames."""
+    part = tmp_path / "part"
+    part.mkdir()
+    for j, k in enumerate(range(1, 5)):
+        shutil.copy(sim_dir / f"{k:04d}.png", part / f"{j:04d}.png")
+    truth = json.loads((sim_dir / "truth.json").read_text())
+    truth["frames"] = truth["frames"][1:5]
+    for j, fr in enumerate(truth["frames"]):
+        fr["index"] = j
+    (part / "truth.json").write_text(json.dumps(truth))
+    code, stdout, err = track(str(sim_dir), "--out", str(tmp_path / "a"), "--frame-range", "1-4")
+    assert code == 0, err
+    code, _, err = track(str(part), "--out", str(tmp_path / "b"))
+    assert code == 0, err
+    a, b = poses(tmp_path / "a"), poses(tmp_path / "b")
+    assert a["first_frame"] == 1 and b["first_frame"] == 0
+    assert [f["name"] for f in a["frames"]] == [f"{k:04d}.png" for k in range(1, 5)]
+    assert any(f["hypotheses"] for f in a["frames"])
+    for fa, fb in zip(a["frames"], b["frames"], strict=True):
+        assert fa["status"] == fb["status"]
+        assert [h["pose"] for h in fa["hypotheses"]] == [h["pose"] for h in fb["hypotheses"]]
+    ma = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    mb = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert ma["smoothed"] == mb["smoothed"] and ma["per_frame"] == mb["per_frame"]
+    assert "note:" not in stdout  # the truth's frames were cut to the range too
+    assert count_frames(tmp_path / "a" / "overlay.mp4", exact=True) == 4
+    code, _, err = track(str(sim_dir), "--out", str(tmp_path / "c"), "--frame-range", "9-")
+    assert code == 2 and "no frames from frame 9" in error_line(err)
+    assert not (tmp_path / "c").exists()
+    for bad in ("4-1", "3", "a-b"):
+        code, _, err = track(str(sim_dir), "--out", str(tmp_path / "c"), "--frame-range", bad)
+        assert code == 2 and "--frame-range" in err
+
+
 def test_track_writes_every_file(main_run, seq):
     code, stdout, out = main_run
     assert code == 0

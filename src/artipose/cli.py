@@ -103,6 +103,24 @@ def seed_range(text: str) -> list[int]:
     return list(range(lo, hi + 1))
 
 
+def frame_range(text: str) -> range:
+    """argparse type: the input's frames ``A-B`` (0-based, inclusive) or ``A-`` (from A to
+    the end), as a range (else a one-line usage error)."""
+    first, sep, last = text.partition("-")
+    try:
+        lo = nonnegative_int(first)
+        hi = nonnegative_int(last) if last else None
+    except argparse.ArgumentTypeError:
+        lo = hi = -1
+    if not sep or lo < 0 or (hi is not None and hi < 0):
+        raise argparse.ArgumentTypeError(
+            f"expected frames A-B (0-based, inclusive) or A- (to the end), got {text!r}"
+        )
+    if hi is not None and hi < lo:
+        raise argparse.ArgumentTypeError(f"the range {text!r} runs backwards")
+    return range(lo, sys.maxsize if hi is None else hi + 1)
+
+
 class SeedsAction(argparse.Action):
     """``--seeds`` of :func:`seed_range` items, flattened into one list of seeds."""
 
@@ -539,6 +557,7 @@ def _track(args: argparse.Namespace) -> int:
         progress=True,
         config=_track_config(args),
         two_way=args.two_way,
+        select=args.frame_range,
     )
     elapsed = time.perf_counter() - t0
     s = report.summary
@@ -578,6 +597,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=True,
         track_config=_track_config(args),
         two_way=args.two_way,
+        select=args.frame_range,
     )
     elapsed = time.perf_counter() - t0
     s = report.summary
@@ -709,8 +729,8 @@ def _track_config(args: argparse.Namespace):
 
 
 def _tracking_options(parser: argparse.ArgumentParser) -> None:
-    """``--out``, ``--beam``, ``--hand``, ``--mask``, ``--no-polish`` and
-    ``--no-path-smoothing``: stage 1's options."""
+    """``--out``, ``--beam``, ``--hand``, ``--mask``, ``--frame-range``, ``--no-polish``,
+    ``--two-way`` and ``--no-path-smoothing``: stage 1's options."""
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument(
         "--beam",
@@ -726,6 +746,13 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
         "--mask",
         action="store_true",
         help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
+    )
+    parser.add_argument(
+        "--frame-range",
+        type=frame_range,
+        metavar="A-B",
+        help="only the input's frames A to B (0-based, inclusive; A-: from A to the end); "
+        "the first of them must show the open palm",
     )
     parser.add_argument(
         "--no-polish",

@@ -75,9 +75,10 @@ _TRUTH_NAME = "truth.json"
 class Frame:
     """One frame of the input sequence.
 
-    ``index``: 0-based position in the sequence. ``name``: the file name for a folder,
-    ``'frame 12'`` (the index) for a video. ``image``: (H, W) or (H, W, 3) uint8 as read
-    (an alpha channel dropped, other bit depths scaled to 0-255); None if unreadable.
+    ``index``: 0-based position in the sequence (of the frames read). ``name``: the file
+    name for a folder, ``'frame 12'`` (the input's index) for a video. ``image``: (H, W)
+    or (H, W, 3) uint8 as read (an alpha channel dropped, other bit depths scaled to
+    0-255); None if unreadable.
     ``mask``: (H, W) bool, True = hand; None if the frame could not be read or
     segmented. ``error``: one line saying why, else None.
     """
@@ -341,14 +342,24 @@ def truth_path(path: str | os.PathLike[str]) -> Path | None:
     return cand if cand.is_file() else None
 
 
-def count_frames(path: str | os.PathLike[str], *, exact: bool = False) -> int | None:
-    """Number of frames of INPUT; None when it cannot be told.
+def count_frames(
+    path: str | os.PathLike[str], *, exact: bool = False, select: range | None = None
+) -> int | None:
+    """Number of frames of INPUT (of those in the range ``select`` of 0-based indices, as
+    :func:`read_frames` reads them); None when it cannot be told.
 
     Exact for folders, single images and GIFs. For other videos it is the container's
     duration x frame rate (rounded), which needs no decoding but may be off by a frame
     or so for variable frame rates; ``exact=True`` decodes the video to count (slow for
     long videos). Raises :class:`InputError` like :func:`list_inputs`.
     """
+    total = _count_frames(path, exact)
+    if total is None or select is None:
+        return total
+    return len(range(total)[select.start : select.stop])
+
+
+def _count_frames(path: str | os.PathLike[str], exact: bool) -> int | None:
     kind, src = list_inputs(path)
     if kind == "folder":
         assert isinstance(src, list)
@@ -397,8 +408,13 @@ def _folder_frames(paths: list[Path], as_mask: bool) -> Iterator[Frame]:
         yield _frame_from_array(index, p.name, raw, as_mask)
 
 
-def _video_frames(path: Path, as_mask: bool) -> Iterator[Frame]:
+def _video_frames(path: Path, as_mask: bool, select: range | None = None) -> Iterator[Frame]:
+    """The video's frames (``select``: those of a range of indices only, decoded but not
+    segmented before it, and re-indexed from its start)."""
     import imageio.v3 as iio
+
+    first = 0 if select is None else select.start
+    stop = None if select is None else select.stop
 
     plugin = "pillow" if _is_gif(path) else "FFMPEG"
     with _QuietResourceWarnings():
@@ -422,9 +438,13 @@ def _video_frames(path: Path, as_mask: bool) -> Iterator[Frame]:
                 except Exception as err:  # a broken stream ends the sequence
                     error = f"cannot decode the video from here on ({_one_line(err, str(path))})"
             if error is not None:
-                yield Frame(index, f"frame {index}", None, None, error)
+                if index >= first:
+                    yield Frame(index - first, f"frame {index}", None, None, error)
                 break
-            yield _frame_from_array(index, f"frame {index}", raw, as_mask)
+            if stop is not None and index >= stop:
+                break
+            if index >= first:
+                yield _frame_from_array(index - first, f"frame {index}", raw, as_mask)
             index += 1
     finally:
         with _QuietResourceWarnings():
@@ -433,25 +453,34 @@ def _video_frames(path: Path, as_mask: bool) -> Iterator[Frame]:
 
 
 def read_frames(
-    path: str | os.PathLike[str], *, as_mask: bool = False, progress: bool = False
+    path: str | os.PathLike[str],
+    *,
+    as_mask: bool = False,
+    progress: bool = False,
+    select: range | None = None,
 ) -> Iterator[Frame]:
     """The frames of INPUT, one :class:`Frame` at a time, segmented with :func:`segment`.
 
     ``as_mask``: the images are masks already (nonzero = hand). ``progress``: a tqdm
-    progress bar on stderr. INPUT is checked at once (:class:`InputError` from
+    progress bar on stderr. ``select``: only the frames of this range of 0-based indices
+    (step 1), indexed from 0 at its start; their names stay the input's (a video's
+    ``'frame 120'``). INPUT is checked at once (:class:`InputError` from
     :func:`list_inputs` is raised by this call, not by the first ``next``); frames are
     read lazily. An unreadable image in a folder gives a Frame with ``error`` set and
     the sequence goes on; a video whose stream breaks gives one such Frame and ends.
     """
+    if select is not None and (select.step != 1 or select.start < 0):
+        raise ValueError(f"select must be a range of step 1 from >= 0, got {select!r}")
     kind, src = list_inputs(path)
     if kind == "folder":
         assert isinstance(src, list)
-        frames = _folder_frames(src, as_mask)
-        total: int | None = len(src)
+        paths = src if select is None else src[select.start : select.stop]
+        frames = _folder_frames(paths, as_mask)
+        total: int | None = len(paths)
     else:
         assert isinstance(src, Path)
-        frames = _video_frames(src, as_mask)
-        total = count_frames(src) if progress else None
+        frames = _video_frames(src, as_mask, select)
+        total = count_frames(src, select=select) if progress else None
     if not progress:
         return frames
     return _with_progress(frames, total, Path(path).name)

@@ -450,6 +450,7 @@ def run_pipeline(
     progress: bool = True,
     track_config: TrackConfig | None = None,
     two_way: bool = False,
+    select: range | None = None,
 ) -> PipelineReport:
     """Stage 1 then stage 2 on INPUT (None: :func:`default_sequence`); results in DIR.
 
@@ -466,7 +467,7 @@ def run_pipeline(
     from .handsim import load_truth
     from .modelfile import InputError
     from .output import atomic_path, write_json
-    from .track import run_track
+    from .track import run_track, select_truth
 
     if input_path is None:
         input_path = default_sequence()
@@ -483,6 +484,7 @@ def run_pipeline(
         progress=progress,
         config=track_config,
         two_way=two_way,
+        select=select,
     )
     t1 = time.perf_counter()
     track = stage1.track
@@ -495,7 +497,7 @@ def run_pipeline(
     ref = refine_hand(track, rules, config, progress=progress)
     t2 = time.perf_counter()
     tpath = truth_path(input_path)
-    truth = load_truth(tpath) if tpath is not None else None
+    truth = select_truth(load_truth(tpath), select) if tpath is not None else None
 
     written = [f"stage1/{name}" for name in stage1.written]
     write_json(out / "refined.json", _refined_json(ref, truth))

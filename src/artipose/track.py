@@ -427,8 +427,11 @@ def poses_json(
     config: TrackConfig,
     *,
     input_path: str | os.PathLike[str] | None = None,
+    first_frame: int = 0,
 ) -> dict[str, Any]:
     """The ``poses.json`` content of a track.
+
+    ``first_frame``: the input's index of the track's frame 0 (``--frame-range``).
 
     ``frames_info[k]`` names frame k (None or shorter: ``'frame k'``). Units: ``pose`` is
     the raw (25,) vector (px, radians; layout of :mod:`artipose.hand`); ``palm`` gives the
@@ -514,6 +517,8 @@ def poses_json(
             )
     return {
         "input": None if input_path is None else os.fspath(input_path),
+        # frame k of this track is the input's frame first_frame + k (--frame-range)
+        "first_frame": int(first_frame),
         "beam": config.beam,
         "side": config.side,
         # the poses of each frame's best hypothesis and of the smoothed path's were polished
@@ -567,6 +572,7 @@ def _overlays(
     size: tuple[int, int],
     truth: dict[str, Any] | None,
     progress: bool,
+    select: range | None = None,
 ) -> Iterator[tuple[int, NDArray[np.uint8]]]:
     """(index, overlay) of every tracked frame, the input read a second time (so that no
     frame is held in memory while tracking)."""
@@ -580,7 +586,7 @@ def _overlays(
     seen = 0
     bar = _bar(n, "overlay", progress)
     try:
-        for frame in read_frames(input_path, as_mask=as_mask):
+        for frame in read_frames(input_path, as_mask=as_mask, select=select):
             k = frame.index
             if k >= n:
                 break
@@ -708,6 +714,7 @@ def run_track(
     progress: bool = True,
     config: TrackConfig | None = None,
     two_way: bool = False,
+    select: range | None = None,
 ) -> TrackReport:
     """Track the hand of INPUT and write the results into ``out_dir`` (module notes).
 
@@ -719,21 +726,26 @@ def run_track(
     packed in memory).
     ``as_mask``: the images are masks already (nonzero = hand), otherwise Otsu
     segmentation (:func:`artipose.frames.segment`). ``progress``: tqdm bars on stderr.
+    ``select``: track only the input's frames of this range of 0-based indices (step 1;
+    the truth's frames too), numbered from 0 in the outputs, which name the input's
+    index (``first_frame`` in ``poses.json``).
 
     A missing or unreadable INPUT, an input with no frames, or a broken ``truth.json``
     raises :class:`artipose.modelfile.InputError` (one line) before anything is written;
     a frame that cannot be read is tracked as ``'unreadable'`` and the sequence goes on.
     """
-    from .frames import count_frames, read_frames, truth_path
+    from .frames import count_frames, list_inputs, read_frames, truth_path
     from .handsim import load_truth
     from .modelfile import InputError
     from .output import write_json
 
     cfg = replace(config or TrackConfig(), beam=beam, side=side)
-    frames_iter = read_frames(input_path, as_mask=as_mask)  # checks INPUT at once
+    frames_iter = read_frames(input_path, as_mask=as_mask, select=select)  # checks INPUT
     tpath = truth_path(input_path)
-    truth = load_truth(tpath) if tpath is not None else None
-    total = count_frames(input_path) if progress else None
+    truth = select_truth(load_truth(tpath), select) if tpath is not None else None
+    total = count_frames(input_path, select=select) if progress or select else None
+    if select is not None and total == 0 and list_inputs(input_path)[0] == "folder":
+        raise InputError(f"{os.fspath(input_path)}: no frames from frame {select.start}")
 
     tracker = RoughTracker(cfg)
     info: list[FrameInfo] = []
@@ -759,7 +771,8 @@ def run_track(
     finally:
         bar.close()
     if not info:
-        raise InputError(f"{os.fspath(input_path)}: no frames")
+        where = "" if select is None else f" from frame {select.start}"
+        raise InputError(f"{os.fspath(input_path)}: no frames{where}")
     track = tracker.result()
     if two_way:
         from .twoway import two_way_track
@@ -773,7 +786,9 @@ def run_track(
     written: list[str] = []
     title = Path(os.fspath(input_path)).name
 
-    write_json(out / "poses.json", poses_json(track, info, cfg, input_path=input_path))
+    first = 0 if select is None else select.start
+    pj = poses_json(track, info, cfg, input_path=input_path, first_frame=first)
+    write_json(out / "poses.json", pj)
     written.append("poses.json")
 
     metrics = None
@@ -805,7 +820,7 @@ def run_track(
     report_frames: dict[int, bytes] = {}  # small PNGs, not the frames themselves
 
     def video_frames() -> Iterator[NDArray[np.uint8]]:
-        for k, img in _overlays(input_path, as_mask, track, size, truth, progress):
+        for k, img in _overlays(input_path, as_mask, track, size, truth, progress, select):
             if k % every == 0:
                 strip.append(img)
                 labels.append(f"{k}: {track.frames[k].status}")
@@ -842,10 +857,19 @@ def run_track(
         "two_way": track.reverse is not None,
         "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
         "truth": None if tpath is None else os.fspath(tpath),
+        "first_frame": first,
         "truth_note": None if truth is None else truth_mismatch(truth, len(track.frames), tpath),
         "untracked": untracked_reason(track, as_mask),
     }
     return TrackReport(out, len(track.frames), tuple(written), metrics, summary, track, tuple(info))
+
+
+def select_truth(truth: dict[str, Any], select: range | None) -> dict[str, Any]:
+    """``truth`` (:func:`artipose.handsim.load_truth`) with only the frames of the range
+    ``select`` of 0-based indices (all of them for None)."""
+    if select is None:
+        return truth
+    return {**truth, "frames": truth["frames"][select.start : select.stop]}
 
 
 def truth_mismatch(truth: dict[str, Any], frames: int, path: os.PathLike[str] | str) -> str | None:
