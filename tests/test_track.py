@@ -623,7 +623,7 @@ def test_the_interval_of_a_total_over_seeds_covers_the_true_total():
     about 95 % of the time. Heavy-tailed counts (most seeds 0, a few large, as lost frames
     on ``random``): the bootstrap's known undercoverage at this size, about 90 %. The
     interval widens with the spread of the counts; equal counts give the total itself."""
-    from artipose.track import total_interval
+    from artipose.evaluation import total_interval
 
     rng = np.random.default_rng(7)
     n, reps = 36, 300

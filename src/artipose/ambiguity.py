@@ -196,9 +196,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     from .cli import add_seeds_argument, positive_int
+    from .evaluation import map_jobs
     from .handsim import SCENARIOS
     from .output import atomic_path, out_dir_problem, write_json
-    from .track import map_jobs
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.ambiguity",

@@ -423,9 +423,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenarios."""
     import argparse
 
+    from .evaluation import add_run_arguments, map_jobs
     from .handrefine import HandRefineConfig
     from .output import atomic_path, out_dir_problem, write_json
-    from .track import add_run_arguments, map_jobs
 
     ap = argparse.ArgumentParser(
         prog="python -m artipose.observability",

@@ -576,7 +576,7 @@ def parse_refine_overrides(items: Sequence[str]) -> dict[str, float]:
     """``NAME=VALUE`` strings to numeric :class:`HandRefineConfig` fields (one of
     :data:`REFINE_FIELDS`, VALUE a finite non-negative number). Raises ValueError naming
     what is wrong."""
-    from .track import split_override
+    from .evaluation import split_override
 
     out: dict[str, float] = {}
     for item in items:
@@ -622,7 +622,7 @@ def evaluate_scenarios(
     memory; ``jobs`` worker processes; ``overrides``: :class:`HandRefineConfig` fields
     (:func:`parse_refine_overrides`); ``two_way``: stage 1 forwards and backwards
     (:func:`artipose.twoway.two_way_track`)."""
-    from .track import map_jobs
+    from .evaluation import map_jobs
 
     o = dict(overrides or {})
     HandRefineConfig(**o)  # an unknown field fails here (TypeError), before any work
@@ -682,7 +682,7 @@ def evaluate_known_joints(
     :class:`HandRefineConfig`'s motion bounds and ``length_spread``, with ``overrides``)
     on every simulated (scenario, seed): what the estimator could learn from
     observations far better than stage 1's. ``joints``: a key of :data:`KNOWN_JOINTS`."""
-    from .track import map_jobs
+    from .evaluation import map_jobs
 
     if joints not in KNOWN_JOINTS:
         raise ValueError(f"joints must be one of {', '.join(KNOWN_JOINTS)}, not {joints!r}")
@@ -738,7 +738,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import sys
 
     from .cli import positive_int
-    from .track import add_run_arguments
+    from .evaluation import add_run_arguments
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.pipeline",

@@ -48,9 +48,8 @@ import csv
 import math
 import os
 import sys
-import warnings
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -58,6 +57,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .evaluation import add_run_arguments, map_jobs, split_override, total_interval
 from .hand import ANGLE_NAMES, KEYPOINT_NAMES, HandShape, palm_rotation
 from .rough import (
     FrameResult,
@@ -941,16 +941,6 @@ def evaluate_scenarios(
     return map_jobs(_evaluate_one, work, jobs, progress)
 
 
-def split_override(item: str, known: Sequence[str]) -> tuple[str, str]:
-    """A ``--set`` item ``NAME=VALUE`` as ``(NAME, VALUE text)``; ValueError listing the
-    ``known`` names (in their order) when it has no ``=`` or NAME is not one of them."""
-    name, sep, text = item.partition("=")
-    name = name.strip()
-    if not sep or name not in known:
-        raise ValueError(f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(known)}")
-    return name, text
-
-
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``NAME=VALUE`` strings to :class:`TrackConfig` fields: VALUE a Python literal
     (``0.1``, ``True``, ``(0.07, 0.14, 0.09)``) or ``none``; for ``polish`` and
@@ -977,55 +967,6 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def total_interval(
-    per_seed: Sequence[float], confidence: float = 0.95, resamples: int = 4000, seed: int = 0
-) -> tuple[float, float]:
-    """The bootstrap interval (``scipy.stats.bootstrap``, BCa, seeds resampled with
-    replacement) of the total of ``per_seed`` (e.g. lost frames, one value per seed):
-    ``(low, high)``. A comparison of two settings whose totals lie inside each other's
-    interval says nothing: on ``random`` the lost frames of one seed range from 0 to 47,
-    so a change of the search moves the total of 12 seeds by tens of frames from chance.
-    For counts that skewed (most seeds 0, a few large) and 36 seeds the 95 % interval
-    covers the expected total about 90 % of the time (``tests/test_track.py``), so it is
-    if anything too narrow. Where every value is the same the interval is that total;
-    where BCa is undefined (a degenerate resample), the percentile interval is used."""
-    from scipy import stats
-
-    values = np.asarray(per_seed, float)
-    if values.size == 0:
-        return (0.0, 0.0)
-    if np.all(values == values[0]):
-        total = float(values.sum())
-        return (total, total)
-    for method in ("BCa", "percentile"):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", stats.DegenerateDataWarning)
-            res = stats.bootstrap(
-                (values,),
-                np.sum,
-                confidence_level=confidence,
-                n_resamples=resamples,
-                method=method,
-                rng=np.random.default_rng(seed),
-            )
-        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
-        if np.isfinite(lo) and np.isfinite(hi):
-            break
-    return (lo, hi)
-
-
-def add_run_arguments(parser: Any, seeds: Sequence[int]) -> None:
-    """The evaluation commands' ``--scenarios``, ``--seeds`` (default ``seeds``; each a
-    non-negative integer or an inclusive range ``A-B``) and ``--jobs`` (a positive
-    integer) on the argparse ``parser``."""
-    from .cli import add_seeds_argument, positive_int
-    from .handsim import SCENARIOS
-
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    add_seeds_argument(parser, seeds)
-    parser.add_argument("--jobs", type=positive_int, default=1)
-
-
 def add_track_overrides(parser: Any) -> None:
     """``--set NAME=VALUE`` (repeatable) on the argparse ``parser``: a
     :class:`~artipose.rough.TrackConfig` field changed from its default (read with
@@ -1038,20 +979,6 @@ def add_track_overrides(parser: Any) -> None:
         help="change a TrackConfig field from its default (repeatable), e.g. "
         "--set rest_abduction=0.1 --set search_polish=none",
     )
-
-
-def map_jobs(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int, progress: bool) -> list:
-    """``[fn(w) for w in work]`` in ``jobs`` worker processes (1: in this one), in order,
-    with a progress bar on stderr."""
-    from tqdm import tqdm
-
-    if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(jobs) as pool:
-            it = pool.map(fn, work)
-            return list(tqdm(it, total=len(work), desc="evaluate", disable=not progress))
-    return [fn(w) for w in tqdm(work, desc="evaluate", disable=not progress)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

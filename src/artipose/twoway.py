@@ -252,13 +252,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     from .cli import positive_int
-    from .track import (
-        add_run_arguments,
-        add_track_overrides,
-        map_jobs,
-        parse_overrides,
-        total_interval,
-    )
+    from .evaluation import add_run_arguments, map_jobs, total_interval
+    from .track import add_track_overrides, parse_overrides
 
     parser = argparse.ArgumentParser(
         prog="python -m artipose.twoway",
