@@ -7,6 +7,7 @@ import contextlib
 import csv
 import io
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -269,3 +270,44 @@ def test_library_callers_get_a_bad_setting_refused_before_any_work(monkeypatch):
         pipeline.evaluate_scenarios(["random"], [0], overrides={"speed": 1.0})
     with pytest.raises(TypeError, match="speed"):
         pipeline.evaluate_known_joints(["random"], [0], 1.0, overrides={"speed": 1.0})
+
+
+def test_summarise_over_runs():
+    """The criteria over runs from per-run metrics made up here: containment over every
+    phalanx, the width ratio of the means, and per scenario the means over seeds."""
+    from artipose.pipeline import summarise
+
+    def run(scenario, contained, width, rough, refined, kp_rough, kp_ref):
+        errors = {
+            which: {
+                "mean_joint_angle_error_deg": a,
+                "mean_flexion_error_deg": a + 1.0,
+                "mean_keypoint_error_rel": k,
+            }
+            for which, a, k in (("rough", rough, kp_rough), ("refined", refined, kp_ref))
+        }
+        return {
+            "scenario": scenario,
+            "lengths": {
+                "contained": {"index": dict(enumerate(contained))},
+                "mean_width_px": width,
+                "initial_mean_width_px": 10.0,
+            },
+            "stage2_seconds_per_frame": 0.1,
+            **errors,
+        }
+
+    rows = [
+        run("a", [True, True, False], 4.0, 8.0, 7.0, 0.10, 0.08),
+        run("a", [True, True, True], 6.0, 6.0, 6.5, 0.20, 0.16),
+        run("b", [True, False, True], 5.0, 9.0, 9.5, None, 0.30),
+    ]
+    s = summarise(rows)
+    assert s["runs"] == 3 and s["length_containment"] == pytest.approx(7 / 9)
+    assert s["width_ratio"] == pytest.approx(0.5)
+    a, b = s["scenarios"]["a"], s["scenarios"]["b"]
+    assert a["rough_angle_error_deg"] == 7.0 and a["refined_angle_error_deg"] == 6.75
+    assert a["refined_lower"] and not b["refined_lower"]
+    assert a["rough_keypoint_error_rel"] == pytest.approx(0.15)
+    assert a["refined_keypoint_error_rel"] == pytest.approx(0.12)
+    assert math.isnan(b["rough_keypoint_error_rel"]) and b["refined_keypoint_error_rel"] == 0.3

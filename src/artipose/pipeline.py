@@ -695,7 +695,8 @@ def evaluate_known_joints(
 def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The combined system's criteria over runs: containment of the true lengths over every
     phalanx of every run, the mean final width against the initial, and per scenario
-    whether the refined joint-angle error is below the rough one (means over seeds)."""
+    the rough and refined joint-angle, flexion and keypoint errors and whether the refined
+    joint-angle error is below the rough one (means over seeds)."""
     inside = [
         v for m in rows for fingers in m["lengths"]["contained"].values() for v in fingers.values()
     ]
@@ -714,6 +715,8 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "refined_angle_error_deg": mean("mean_joint_angle_error_deg", "refined"),
             "rough_flexion_error_deg": mean("mean_flexion_error_deg", "rough"),
             "refined_flexion_error_deg": mean("mean_flexion_error_deg", "refined"),
+            "rough_keypoint_error_rel": mean("mean_keypoint_error_rel", "rough"),
+            "refined_keypoint_error_rel": mean("mean_keypoint_error_rel", "refined"),
         }
         per[name]["refined_lower"] = (
             per[name]["refined_angle_error_deg"] < per[name]["rough_angle_error_deg"]
@@ -804,7 +807,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(
         f"{'scenario':17s} {'seed':>4s} {'contained':>9s} {'width':>6s} {'init':>6s} "
-        f"{'angle rough':>11s} {'refined':>8s} {'s/frame (2)':>11s}"
+        f"{'angle rough':>11s} {'refined':>8s} {'stage-2 s/frame':>15s}"
     )
     for m in rows:
         ln = m["lengths"]
@@ -817,7 +820,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{ln['mean_width_px']:6.2f} {ln['initial_mean_width_px']:6.2f} "
             f"{(ra if ra is not None else float('nan')):11.2f} "
             f"{(fa if fa is not None else float('nan')):8.2f} "
-            f"{m['stage2_seconds_per_frame']:11.3f}"
+            f"{m['stage2_seconds_per_frame']:15.3f}"
         )
     summary = summarise(rows)
     print(
@@ -830,7 +833,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"  {name:17s} joint angle error rough {s['rough_angle_error_deg']:.2f} deg, "
             f"refined {s['refined_angle_error_deg']:.2f} deg "
-            f"({'lower' if s['refined_lower'] else 'not lower'})"
+            f"({'lower' if s['refined_lower'] else 'not lower'}); keypoint error rough "
+            f"{s['rough_keypoint_error_rel']:.3f}, refined {s['refined_keypoint_error_rel']:.3f} "
+            "palm lengths"
         )
     if args.json:
         from .output import write_json
