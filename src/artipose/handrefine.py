@@ -598,8 +598,8 @@ def contains_truth(
     lay = ft.problem.layout
     x = np.empty(lay.size)
     x[lay.t] = hand_points(true_shape, pose)[finger, 0, :2]
-    x[lay.theta] = np.asarray(pose)[5 + 4 * finger + np.array(ANGLE_INDEX)]
-    x[lay.r] = true_shape.lengths[finger]
+    truth = finger_truth(true_shape.lengths, pose, finger)[0]  # θ1..θ3, r1..r3
+    x[lay.theta], x[lay.r] = truth[:3], truth[3:]
     R_true = finger_planes(true_shape, pose)[finger]
     for r in regs:
         rel = matrix_from_quaternion(r.orientation).T @ R_true
