@@ -60,23 +60,39 @@ def _inside(values, lo, hi, tol=1e-9):
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10**6), n=st.integers(1, 4), missing=st.floats(0.0, 0.5))
 def test_cut_keeps_every_consistent_state(seed, n, missing):
+    """Every state consistent with the observation and the constraint, among draws from
+    the whole box and from around a true state (so that the consistent set is never
+    empty), lies inside the cut box."""
     rng = np.random.default_rng(seed)
     box = _box(rng, n)
     bound = 3.0
-    _, _, _, u_true = _sample(rng, box, 1)
-    observed = u_true[0] + rng.uniform(-bound, bound, n + 1)
-    observed[rng.random(n + 1) < missing] = np.nan
     rows = np.zeros((1, n))
     rows[0, -1] = 1.0  # θ_n <= its box's midpoint: a constraint on the angles alone
     b = np.array([0.5 * (box.theta_lo[-1] + box.theta_hi[-1])])
+    t_true, _, _, _ = _sample(rng, box, 1)
+    t_true[0, -1] = rng.uniform(box.theta_lo[-1], b[0])  # the truth obeys the constraint
+    r_true = rng.uniform(box.r_lo, box.r_hi)
+    u0_true = rng.uniform(box.root_lo, box.root_hi)
+    u_true = u0_true + np.r_[0.0, np.cumsum(r_true * np.cos(np.cumsum(t_true[0])))]
+    observed = u_true + rng.uniform(-bound, bound, n + 1)
+    observed[rng.random(n + 1) < missing] = np.nan
     theta, star, r, u = _sample(rng, box, 200_000)
+    # and 50,000 draws within a small box around the truth (clipped to the box)
+    m = 50_000
+    nt = np.clip(t_true[0] + rng.uniform(-0.05, 0.05, (m, n)), box.theta_lo, box.theta_hi)
+    nr = np.clip(r_true + rng.uniform(-2.0, 2.0, (m, n)), box.r_lo, box.r_hi)
+    nu0 = np.clip(u0_true + rng.uniform(-1.0, 1.0, m), box.root_lo, box.root_hi)
+    nt[0], nr[0], nu0[0] = t_true[0], r_true, u0_true
+    nstar = np.cumsum(nt, axis=1)
+    nu = np.concatenate([nu0[:, None], nu0[:, None] + np.cumsum(nr * np.cos(nstar), 1)], 1)
+    theta, star = np.vstack([theta, nt]), np.vstack([star, nstar])
+    r, u = np.vstack([r, nr]), np.vstack([u, nu])
     seen = np.isfinite(observed)
     keep = np.all(np.abs(u[:, seen] - observed[seen]) <= bound, axis=1)
-    keep &= (theta @ rows.T <= b).all(axis=1)
+    keep &= (theta @ rows.T <= b + 1e-12).all(axis=1)
+    assert keep[200_000]  # the true state is among them
     out = cut_chain_box(box, observed, bound, rows, b, step=0.1, levels=2)
-    if out is None:
-        assert not keep.any()
-        return
+    assert out is not None  # a consistent state exists, so the cut cannot be empty
     assert _inside(theta[keep], out.theta_lo, out.theta_hi).all()
     assert _inside(star[keep], out.star_lo, out.star_hi).all()
     assert _inside(r[keep], out.r_lo, out.r_hi).all()

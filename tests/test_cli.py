@@ -168,7 +168,7 @@ def test_refine_gaps_and_criterion(tmp_path, capsys):
     assert est["config"]["kernel"] == ("numba" if kernels.AVAILABLE else "numpy")
 
 
-def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path):
+def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path, capsys):
     """--chain-cut: the final length bounds still hold the truth, the setting is in
     estimate.json, and it is refused with the EKF."""
     model, obs = CHAIN3 / "model.toml", CHAIN3 / "observations.csv"
@@ -180,7 +180,10 @@ def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path):
     final = est["frames"][-1]["regions"]
     for s in ("r1", "r2", "r3"):
         assert min(r["lower"][s] for r in final) <= true[s] <= max(r["upper"][s] for r in final)
-    assert refine(model, obs, tmp_path / "ekf", "--method", "ekf", "--chain-cut") != 0
+    capsys.readouterr()
+    assert refine(model, obs, tmp_path / "ekf", "--method", "ekf", "--chain-cut") == 2
+    assert "--chain-cut applies to --method ellipsoid only" in one_line_error(capsys)
+    assert not (tmp_path / "ekf").exists()
 
 
 def test_refine_chain_cut_is_refused_for_a_3d_chain(tmp_path, capsys):

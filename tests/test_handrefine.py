@@ -102,6 +102,7 @@ def test_refinement_keeps_the_truth_when_stage_one_is_right(scenario):
     assert np.all((final[..., 0] <= true) & (true <= final[..., 1]))
     # the initial interval is stage 1's default hand ± 25 %
     assert np.allclose(ref.initial_lengths[..., 0], 0.75 * track.shape.lengths)
+    assert np.allclose(ref.initial_lengths[..., 1], 1.25 * track.shape.lengths)
 
 
 def test_clip_pose_moves_angles_only_into_their_bounds():
@@ -190,6 +191,19 @@ def test_known_joints_bounds_hold_the_true_lengths(scenario):
     assert np.all(final[..., 0] <= true + 1e-9) and np.all(true <= final[..., 1] + 1e-9)
     assert np.all(final[..., 0] >= init[..., 0] - 1e-9)
     assert np.all(final[..., 1] <= init[..., 1] + 1e-9)
+    # and they learn: a proximal phalanx of fingers 2-5 whose image, between two joints
+    # each seen within ±1 px, is longer than the initial lower bound plus 2√2 px in some
+    # frame (an orthographic image is never longer than the bone) must have that lower
+    # bound raised
+    pts = hand_points(seq.shape, seq.poses)[..., :2]  # (T, 5, 4, 2) true image joints
+    longest = np.linalg.norm(np.diff(pts, axis=2), axis=-1).max(axis=0)  # (5, 3) px
+    implied = longest - 2 * np.sqrt(2) * 1.0
+    proximal = np.zeros((5, 3), bool)
+    proximal[1:, 0] = True
+    must = proximal & (implied > init[..., 0] + 1.0)
+    assert must.sum() >= 2  # the check has something to check
+    assert np.all(final[..., 0][must] > init[..., 0][must] + 0.5)
+    assert (final[..., 1] - final[..., 0]).sum() < (init[..., 1] - init[..., 0]).sum()
 
 
 def test_known_joints_needs_a_positive_noise_and_real_joints():

@@ -97,12 +97,13 @@ def test_propagate_matches_numpy(seed, k, rows):
     x = rng.uniform(lo, hi)  # a point of the box: the rows hold there, or a little below
     b = a @ x + rng.uniform(-0.5, 1.0, rows)
     ref = propagate(lo, hi, a, b)
+    given_inputs = [v.copy() for v in (lo, hi, a, b)]
     out_lo, out_hi = kernels.propagate_box(lo, hi, a, b, 30, 1e-9)
     np.testing.assert_allclose(out_lo, ref.lower, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(out_hi, ref.upper, rtol=1e-12, atol=1e-12)
     assert bool((out_lo > out_hi).any()) == ref.empty
-    # the inputs are not changed
-    assert (lo <= hi).all()
+    for before, after in zip(given_inputs, (lo, hi, a, b), strict=True):
+        np.testing.assert_array_equal(before, after)  # the inputs are not changed
 
 
 def _problem_and_sequence(seed: int, frames: int):

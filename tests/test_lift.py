@@ -29,7 +29,7 @@ from artipose.geometry import (
     quaternion_from_rotation_vector,
     quaternion_multiply,
 )
-from artipose.keypoints import Keypoints
+from artipose.keypoints import Keypoints, read_keypoints
 from artipose.lift import LiftConfig, depth_patterns, lift, lift_chain
 from artipose.skeletons import (
     FINGER_TABLES,
@@ -377,8 +377,17 @@ def test_lift_hand_from_mediapipe_json(tmp_path, capsys):
                     lo, hi = fr["angles"][name]
                     assert lo - 1e-9 <= theta[t, k] <= hi + 1e-9, (chain.name, t, name)
             assert len(c["frames"][6]["hypotheses"]) == 8
-    index = by_name["index"]["frames"][3]
-    assert index["observed"] and len(index["hypotheses"]) >= 2  # the tip was dropped
+    # the low-confidence index tip of frame 3 is dropped: the DIP angle is then bounded
+    # only by the rules and the neighbouring frames, wider than with the tip seen
+    assert np.isnan(read_keypoints(path, min_confidence=0.5).points[3, 8]).all()
+    kept = lift(
+        read_keypoints(path), "hand", config=LiftConfig(observation_bound=bound, max_boxes=600)
+    )
+    kept_index = next(c for c in kept.chains if c.name == "index")
+    seen_lo, seen_hi = kept_index.angles[3, 1]
+    lo, hi = by_name["index"]["frames"][3]["angles"]["theta3"]
+    assert by_name["index"]["frames"][3]["observed"]
+    assert hi - lo > (seen_hi - seen_lo) + 0.05
     lengths = read_csv(out / "lengths.csv")
     assert len(lengths) == 5 * 3 + 5
     angles = read_csv(out / "angles.csv")

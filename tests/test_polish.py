@@ -167,9 +167,7 @@ def test_the_best_hypothesis_polished_in_the_search_joins_the_beam(beam):
             twins += 1
             assert hyps[1].posterior == pytest.approx(first.posterior, rel=1e-12)
             assert hyps[1].parent == first.parent
-    if beam == 1:
-        assert twins == 0
-    else:
+    if beam > 1:  # (with one hypothesis only the polished pose is kept: len(hyps) <= beam)
         assert twins > 0
     out = tracker.result()
     for fr_step, fr_out in zip(tracker.frames, out.frames, strict=True):

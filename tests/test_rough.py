@@ -59,6 +59,7 @@ from artipose.quantise import (
     area_rate,
     prior_sigmas,
     quantisation_steps,
+    value_grid,
 )
 from artipose.render import Window, render_masks, sample_mask
 from artipose.rough import (
@@ -1373,3 +1374,33 @@ def test_three_frames_without_a_hand_end_the_track_until_an_open_palm(gap):
         assert after[0] in ("ok", "coasting") and after[1] != "waiting"
     else:  # the folded hand cannot start a track; frame 2, an open palm, does
         assert after == ["waiting", "initialised"]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    centre=st.floats(-3.0, 3.0),
+    step=st.floats(1e-3, 1.0),
+    half_width=st.floats(0.0, 2.0),
+    lo=st.floats(-4.0, 4.0),
+    span=st.floats(0.0, 4.0),
+    most=st.integers(2, 12),
+)
+def test_value_grid_is_an_even_grid_around_the_centre_within_the_limits(
+    centre, step, half_width, lo, span, most
+):
+    """``value_grid``: values ``centre + k s`` (``s`` the step, grown so that at most
+    ``most`` fit in ``±half_width``), within ``half_width`` of the centre and within
+    ``[lo, hi]``; when none is, the centre clipped to the limits."""
+    hi = lo + span
+    vals = value_grid(centre, step, half_width, lo, hi, most)
+    s = max(step, 2 * half_width / (most - 1))  # the step, grown to fit ``most`` values
+    n = int(np.floor(half_width / s + 1e-9))
+    grid = centre + s * np.arange(-n, n + 1)  # within half_width of the centre
+    assert grid.size <= most
+    inside = grid[(grid >= lo) & (grid <= hi)]
+    assert 1 <= vals.size <= most and np.all((vals >= lo) & (vals <= hi))
+    if inside.size:
+        np.testing.assert_allclose(vals, inside, rtol=0, atol=1e-12)
+        assert np.all(np.abs(vals - centre) <= half_width + 1e-9)
+    else:  # nothing of the grid lies within the limits: the clipped centre
+        assert vals.tolist() == [float(np.clip(centre, lo, hi))]

@@ -342,8 +342,8 @@ def test_rotation_directions_counts_both_ways_and_the_drop(seq):
     """psi offsets (degrees) from the first frame, the true rotation negative: frame 1 and
     2 keep both ways, frame 3 has none, frame 4's +1 is inside the margin, and from frame 4
     on only the true way is kept."""
-    assert DIRECTION_MARGIN_DEG == pytest.approx(2.0)
-    offsets = [[0.0], [5.0, -5.0], [-5.0, 5.0], [], [-8.0, 1.0], [-10.0]]
+    m = DIRECTION_MARGIN_DEG  # offsets inside and outside the margin, whatever it is
+    offsets = [[0.0], [2.5 * m, -2.5 * m], [-2.5 * m, 2.5 * m], [], [-4 * m, 0.5 * m], [-5 * m]]
     best = [0, 0, 1, -1, 1, 0]
     base = seq.poses[0]
     hyps = []

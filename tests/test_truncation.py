@@ -172,6 +172,7 @@ def test_interval_moments_narrow_interval(lo, hi):
     mu, var = interval_truncated_moments(lo, hi)
     ref_mu, ref_var = mp_interval_moments(lo, hi)
     assert lo <= mu <= hi
+    assert mu == pytest.approx(ref_mu, abs=1e-3 * (hi - lo))
     assert var == pytest.approx(ref_var, rel=1e-2)  # ~ width² / 12
 
 

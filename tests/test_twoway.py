@@ -137,7 +137,10 @@ def test_track_two_way_writes_the_chosen_passes_and_stage_two_follows_them(small
         else:
             assert fr is track.frames[k] and h is fr.hypotheses[track.best[k]]
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["seconds_per_frame"] > np.mean([fr.seconds for fr in track.frames])
+    both = [fr.seconds for fr in track.frames]  # the backward pass' seconds are added
+    for j, fr in enumerate(track.reverse.frames):
+        both[track.reverse_start - j] += fr.seconds
+    assert metrics["seconds_per_frame"] == pytest.approx(np.mean(both), rel=1e-9)
     from artipose.handrefine import refine_hand
 
     ref = refine_hand(track)
