@@ -106,6 +106,62 @@ def test_propagate_matches_numpy(seed, k, rows):
         np.testing.assert_array_equal(before, after)  # the inputs are not changed
 
 
+def _random_region(seed: int):
+    """A problem of Table 5.1 and a region of it: an ellipsoid around a box of states with
+    its guides cut to a random part of the box (so that they cut the ellipsoid), and a
+    random slab form."""
+    from dataclasses import replace
+
+    from artipose.setmember import initial_region
+
+    problem, lo, hi, _ = _problem_and_sequence(seed % 7, 2)
+    rng = np.random.default_rng(seed)
+    region = initial_region(problem, lo, hi, config=SetMemberConfig(kernel="numpy"))
+    width = region.upper - region.lower
+    g_lo = region.lower + rng.uniform(0.0, 0.4, width.size) * width
+    g_hi = region.upper - rng.uniform(0.0, 0.4, width.size) * width
+    center = region.center + rng.normal(size=region.center.size) * 0.05 * (hi - lo)
+    region = replace(region, center=center, lower=g_lo, upper=g_hi)
+    m = rng.normal(size=region.center.size) * (rng.uniform(size=region.center.size) < 0.6)
+    m[rng.integers(m.size)] += 1.0
+    return problem, region, m, rng
+
+
+def _same_region(a, b) -> None:
+    assert (a is None) == (b is None)
+    if a is not None:
+        for x, y in ((a.center, b.center), (a.shape, b.shape)):
+            np.testing.assert_allclose(x, y, rtol=1e-7, atol=1e-9)
+        for x, y in ((a.lower, b.lower), (a.upper, b.upper)):
+            np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9)
+
+
+@needs_numba
+@settings(max_examples=150, deadline=None)
+@given(seed=SEEDS, criterion=st.sampled_from(["trace", "det"]), scaled=st.booleans())
+def test_guide_kernels_match_numpy_one_call_at_a_time(seed, criterion, scaled):
+    """fuse_interval, fuse_guides and tighten_guides, called through setmember with the
+    compiled and the NumPy path on the same random region."""
+    from artipose import setmember
+
+    problem, region, m, rng = _random_region(seed)
+    st_ = setmember._static(problem)
+    cfg = {
+        k: SetMemberConfig(kernel=k, criterion=criterion, scaled=scaled) for k in ("numpy", "numba")
+    }
+    mc = float(m @ region.center)
+    s = math.sqrt(float(m @ region.shape @ m))
+    lo, hi = sorted(mc + rng.uniform(-1.5, 1.5, 2) * s)
+    if rng.random() < 0.3:
+        lo = -math.inf
+    got = {k: setmember._fuse_interval(region, m, lo, hi, c) for k, c in cfg.items()}
+    _same_region(got["numpy"], got["numba"])
+    got = {k: setmember._fuse_guides(st_, region, c) for k, c in cfg.items()}
+    _same_region(got["numpy"], got["numba"])
+    got = {k: setmember._tighten_guides(st_, region, c) for k, c in cfg.items()}
+    _same_region(got["numpy"], got["numba"])
+
+
 def _problem_and_sequence(seed: int, frames: int):
     rng = np.random.default_rng(seed)
     model = ChainModel(3, "2d", "fixed")

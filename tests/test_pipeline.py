@@ -83,6 +83,7 @@ def test_metrics_compare_rough_and_refined_against_the_truth(result, sequence):
     final = np.asarray(m["lengths"]["final_px"])
     inside = (final[..., 0] <= true) & (true <= final[..., 1])
     assert m["lengths"]["contained_fraction"] == pytest.approx(inside.mean())
+    assert inside.all()  # guaranteed bounds hold every true length
     assert np.allclose(m["lengths"]["true_px"], true)
     # the refined angles are a fit from stage 1's (not stage 1's clipped), so a short
     # opening where stage 1 is already close may lose a little; it never loses much
@@ -102,9 +103,10 @@ def test_keypoints_csv_has_every_frame_and_keypoint(result):
     doc = json.loads((out / "keypoints.json").read_text())
     kp = doc["frames"][0]["keypoints"]
     assert kp[0]["xyz"][2] == pytest.approx(0.0)  # depth relative to the wrist
-    for p in kp[2:5]:  # thumb joints beyond its base: a depth range around the model's depth
-        lo, hi = p["depth_range"]
-        assert lo <= hi
+    for p in kp[2:5]:  # thumb joints beyond its base: the depth range sampled over the
+        lo, hi = p["depth_range"]  # regions (a sample, not a bound, README), of some width
+        assert lo <= hi and np.isfinite([lo, hi]).all()
+    assert all(p["depth_range"] == [None, None] for p in kp[:2])  # wrist, thumb base: none
 
 
 def test_default_sequence_is_bundled():
