@@ -486,6 +486,77 @@ def test_lift_body_from_coco_json(tmp_path, capsys):
                 assert lo - 1e-9 <= math.acos(np.clip(cos, -1, 1)) <= hi + 1e-9
 
 
+def test_lift_person_and_angle_change_on_the_command_line(tmp_path, capsys):
+    """--person 1 lifts the second person of each image (a body 1.5 times the first's)."""
+    T, bound = 10, 1.0
+    rng = np.random.default_rng(8)
+    small, _ = body_sequence(T, 6)
+    big, _ = body_sequence(T, 7)
+    big = 1.5 * big
+    images = [{"id": t, "file_name": f"{t:04d}.jpg"} for t in range(T)]
+    anns = []
+    for t in range(T):
+        if t == 4:
+            continue  # neither person in this image
+        for kp in (small, big):
+            pts = kp[t, :, :2] + rng.uniform(-0.999 * bound, 0.999 * bound, (17, 2))
+            flat = [v for u, w in pts for v in (float(u), float(w), 2)]
+            anns.append({"image_id": t, "keypoints": flat})
+    path = tmp_path / "two.json"
+    path.write_text(json.dumps({"images": images, "annotations": anns}))
+    args = ["lift", str(path), "--skeleton", "body", "--noise", "1", "--person", "1", "--quiet"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
+    a = json.loads((tmp_path / "a" / "lift.json").read_text())
+    sk = SKELETONS["body"]
+    outside_small = 0
+    for ca in a["chains"]:
+        chain = next(ch for ch in sk.chains if ch.name == ca["name"])
+        idx = list(sk.indices("coco", chain))
+        for which, kp in (("big", big), ("small", small)):
+            true_len = np.linalg.norm(np.diff(kp[0, idx], axis=0), axis=-1)
+            for bone, r in zip(ca["bones"], true_len, strict=True):
+                inside = bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6
+                if which == "big":
+                    assert inside, (ca["name"], bone, r)  # the second person's lengths
+                else:
+                    outside_small += not inside
+    assert outside_small >= 2  # not the first person's: its bones are 1.5 times shorter
+
+
+def test_lift_angle_change_bounds_a_missing_frame_by_its_neighbours(tmp_path, capsys):
+    """--angle-change: a frame without a detection gets the angle bounds of its
+    neighbours widened by the change, instead of the whole range, and still holds the
+    truth (the fingers move by less than 0.2 rad a frame)."""
+    T, bound = 10, 1.0
+    rng = np.random.default_rng(21)
+    _, poses, kp3 = hand_sequence(T, 21)
+    assert np.abs(np.diff(poses[:, 5:], axis=0)).max() < 0.2
+    pts = kp3[..., :2] + rng.uniform(-0.999 * bound, 0.999 * bound, (T, 21, 2))
+    frames = [t for t in range(T) if t != 5]
+    path = tmp_path / "hand.json"
+    path.write_text(json.dumps(mediapipe_json(pts[frames], frames, np.ones((T, 21)))))
+    args = ["lift", str(path), "--skeleton", "hand", "--noise", str(bound), "--quiet"]
+    args += ["--max-boxes", "400"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
+    assert main([*args, "--out", str(tmp_path / "b"), "--angle-change", "0.2"]) == 0
+    a = json.loads((tmp_path / "a" / "lift.json").read_text())
+    b = json.loads((tmp_path / "b" / "lift.json").read_text())
+    assert b["config"]["angle_change"] == 0.2 and a["config"]["angle_change"] is None
+    narrower = 0
+    for ca, cb in zip(a["chains"], b["chains"], strict=True):
+        if ca["name"] not in FINGER_TABLES:
+            continue
+        f = FINGER_TABLES.index(ca["name"])
+        true = poses[5, 5 + 4 * f + 2 : 5 + 4 * f + 4]  # theta2, theta3 at the gap
+        for k, name in enumerate(("theta2", "theta3")):
+            lo_a, hi_a = ca["frames"][5]["angles"][name]
+            lo_b, hi_b = cb["frames"][5]["angles"][name]
+            assert lo_b - 1e-9 <= true[k] <= hi_b + 1e-9
+            assert lo_a - 1e-9 <= lo_b and hi_b <= hi_a + 1e-9
+            narrower += (hi_b - lo_b) < (hi_a - lo_a) - 0.1
+    assert narrower >= 5  # of the 10 angles
+
+
 # ------------------------------------------------------------------------------ bad input
 
 
