@@ -408,3 +408,36 @@ def test_initial_hypothesis_checks_its_orientation():
     for bad in (np.zeros(4), [1.0, 0.0, np.inf, 0.0], np.ones(5)):
         with pytest.raises(ValueError, match="quaternion"):
             ekf.initial_hypothesis(np.zeros(3), np.ones(3), bad)
+
+
+@pytest.mark.parametrize("space, root", [("2d", "fixed"), ("3d", "free")])
+def test_prediction_matches_a_monte_carlo_of_the_motion_model(space, root):
+    """``predict`` against samples of the model it assumes: each angle moves by its rate
+    plus half a random acceleration ``a ~ N(0, q)`` held over the frame, the rate by
+    ``a``; a free root and the plane's rotation take a random step of their own std; the
+    lengths stay. Mean and covariance of 200,000 propagated samples (from a random
+    Gaussian) agree with the prediction within a few standard errors."""
+    rng = np.random.default_rng(3)
+    model = ChainModel(3, space, root)
+    n = model.layout(True).size
+    problem = ekf.EKFProblem(
+        model, np.zeros((0, n)), np.zeros(0), 2.0, 0.07, root_std=0.5, rotation_std=0.02
+    )
+    lay = problem.layout
+    L = rng.normal(size=(n, n)) * 0.1
+    g = Gaussian(rng.normal(size=n), L @ L.T + 0.01 * np.eye(n))
+    m = 200_000
+    x = rng.multivariate_normal(g.mean, g.cov, size=m)
+    a = rng.normal(0.0, problem.acceleration_std, (m, model.links))
+    y = x.copy()
+    y[:, lay.theta] = x[:, lay.theta] + x[:, lay.dtheta] + 0.5 * a
+    y[:, lay.dtheta] = x[:, lay.dtheta] + a
+    y[:, lay.t] += rng.normal(0.0, problem.root_std, (m, lay.t.stop - lay.t.start))
+    y[:, lay.omega] += rng.normal(0.0, problem.rotation_std, (m, lay.omega.stop - lay.omega.start))
+    pred = ekf.predict(problem, g)
+    se_mean = np.sqrt(np.diag(pred.cov) / m)
+    assert np.all(np.abs(y.mean(axis=0) - pred.mean) <= 5 * se_mean + 1e-12)
+    cov = np.cov(y, rowvar=False)
+    d = np.sqrt(np.diag(pred.cov))
+    se_cov = np.sqrt((pred.cov**2 + np.outer(d**2, d**2)) / m)  # Gaussian sample covariance
+    assert np.all(np.abs(cov - pred.cov) <= 5 * se_cov + 1e-12)
