@@ -341,8 +341,14 @@ def test_overlay_strip(tmp_path: Path) -> None:
     write_overlay_strip(out, frames, every=3, columns=2, labels=[f"t={k}" for k in range(10)])
     assert out.read_bytes().startswith(PNG) and hidden(tmp_path) == []
     img = iio.imread(out)
-    # frames 0, 3, 6, 9 in a 2 x 2 grid: wider than two tiles, taller than two
+    # frames 0, 3, 6, 9 (grey levels 0, 60, 120, 180) in a 2 x 2 grid, in reading order:
+    # wider than two tiles, taller than two, each quadrant's tile (below its label) the
+    # frame it should hold
     assert img.shape[1] >= 80 and img.shape[0] >= 60
+    h, w = img.shape[:2]
+    for (r, c), level in zip([(0, 0), (0, 1), (1, 0), (1, 1)], (0, 60, 120, 180), strict=True):
+        y, x = int((r + 0.8) * h / 2), int((c + 0.5) * w / 2)
+        assert abs(int(img[y, x, 0]) - level) <= 2, (r, c, img[y, x])
     with pytest.raises(ValueError):
         write_overlay_strip(tmp_path / "x.png", frames, labels=["a"])
     assert not (tmp_path / "x.png").exists()
