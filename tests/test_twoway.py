@@ -146,6 +146,39 @@ def test_track_two_way_writes_the_chosen_passes_and_stage_two_follows_them(small
     ref = refine_hand(track)
     for f in ref.fingers:
         assert len(f.regions) == len(seq.masks)
+    # stage 2 reads a backward frame's features from the backward pass: move that pass'
+    # protrusions at one such frame by 6 px, and the matched ends stage 2 sees there move
+    backward = [
+        k
+        for k, p in enumerate(passes)
+        if p == "backward"
+        and track.path_frame(k).status == "ok"
+        and track.path_frame(k).features.protrusions
+    ]
+    assert backward  # the fixture takes some frames from the backward pass
+    k = backward[0]
+    j = track.reverse_start - k
+    fr = track.reverse.frames[j]
+    shift = np.array([6.0, -6.0])
+    moved = tuple(
+        replace(p, tip=p.tip + shift, base=p.base + shift, axis=p.axis + shift)
+        for p in fr.features.protrusions
+    )
+    frames = list(track.reverse.frames)
+    frames[j] = replace(fr, features=replace(fr.features, protrusions=moved))
+    moved_track = replace(track, reverse=replace(track.reverse, frames=tuple(frames)))
+    ref_moved = refine_hand(moved_track)
+    seen = 0
+    for f in range(5):
+        a, b = ref.fingers[f].observations[k], ref_moved.fingers[f].observations[k]
+        if a.joint:  # a matched protrusion end: it moved with the backward features
+            np.testing.assert_allclose(b.points[b.joint], a.points[a.joint] + shift)
+            seen += 1
+        before = ref.fingers[f].observations[k - 1] if k > 0 else None
+        if before is not None:  # an earlier frame is untouched
+            after = ref_moved.fingers[f].observations[k - 1]
+            np.testing.assert_array_equal(before.points, after.points)
+    assert seen
 
 
 @pytest.fixture(scope="module")
