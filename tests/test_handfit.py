@@ -123,11 +123,12 @@ def test_jacobian_matches_finite_differences(joint):
             assert np.allclose(dJ[..., k], (Jp - Jm) / (2 * h), atol=1e-5)
 
 
-def test_exact_observations_recover_the_angles():
+@pytest.mark.parametrize("seed", [2, 20, 21])
+def test_exact_observations_recover_the_angles(seed):
     """A finger seen obliquely, with its exact tip and distal axis line, its true plane,
     base and lengths, and the DIP exactly at 2/3 of the PIP: from a stage 1 that is off
     by up to 0.25 rad in every flexion, the fit returns the true flexions."""
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(seed)
     shape = default_hand(PALM)
     config = FitConfig(prior_scale=50.0, abduction_scale=1e-6, base_scale=1e-8)
     config = replace(config, length_scale=0.0, robust=np.inf, iterations=200)
@@ -170,13 +171,14 @@ def _shared_angle(shape, pose, tips, finger_rows) -> np.ndarray:
     return out
 
 
-def test_bounded_noise_fit_beats_the_shared_angle():
+@pytest.mark.parametrize("seed", [3, 30, 31, 32])
+def test_bounded_noise_fit_beats_the_shared_angle(seed):
     """With the tip and both ends of the distal link observed with bounded noise (±0.03
     palm lengths) and a stage 1 that puts all three flexions of a finger at one angle on a
     5° grid (the best one for the noisy tip), the fit's mean flexion error is lower than
     stage 1's on fingers 2-5, and no fit raises its cost above stage 1's (within the joint
     ranges)."""
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     shape = default_hand(PALM)
     config = FitConfig()
     e_fit, e_shared = [], []
