@@ -14,6 +14,11 @@ from artipose import output
 from artipose.cli import main
 
 
+def refuse(*args, **kwargs):
+    """A stand-in for a ``tempfile`` function in a folder the user may not write."""
+    raise PermissionError(errno.EACCES, "Permission denied")
+
+
 def test_write_json_is_atomic_and_leaves_no_temporary(tmp_path):
     path = tmp_path / "sub" / "a.json"
     output.write_json(path, {"x": float("nan"), "y": [1, 2]})
@@ -27,10 +32,10 @@ def test_write_json_is_atomic_and_leaves_no_temporary(tmp_path):
 
 
 def test_a_write_error_names_the_file_asked_for_not_the_temporary(tmp_path, monkeypatch):
-    def refuse(*args, **kwargs):
+    def refuse_naming_the_temporary(*args, **kwargs):
         raise PermissionError(errno.EACCES, "Permission denied", str(tmp_path / ".a.x.json"))
 
-    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(tempfile, "mkstemp", refuse_naming_the_temporary)
     with pytest.raises(PermissionError) as err:
         output.write_json(tmp_path / "a.json", {})
     assert err.value.filename == str(tmp_path / "a.json")
@@ -49,9 +54,6 @@ def test_unwritable_reason(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert output.unwritable_reason(blocker / "sub") == f"{blocker} is not a directory"
-
-    def refuse(*args, **kwargs):
-        raise PermissionError(errno.EACCES, "Permission denied")
 
     monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
     reason = output.unwritable_reason(tmp_path / "new")
@@ -75,9 +77,6 @@ def test_a_read_only_output_folder_is_refused_before_any_work(tmp_path, capsys):
 
 def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
     """The same through the command line, with the probe refused (root ignores modes)."""
-
-    def refuse(*args, **kwargs):
-        raise PermissionError(errno.EACCES, "Permission denied")
 
     monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
     out = tmp_path / "out"

@@ -547,9 +547,8 @@ class RoughTracker:
         self._sil_points_step: float | None = None
         self._sil_points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._axis_ratio: float | None = None  # _palm_axis_ratio of the base hand, once
-        self._steps_memo: dict[
-            bytes, NDArray[np.float64]
-        ] = {}  # quantisation_steps per pose, per frame
+        # quantisation_steps per pose, per frame
+        self._steps_memo: dict[bytes, NDArray[np.float64]] = {}
         # per frame: reach test and x_p per palm pose, finger search per palm (see _hands)
         self._palm_memo: dict[bytes, tuple[bool, float]] = {}
         self._hand_memo: dict[bytes, tuple[list, set[tuple[int, int]], NDArray[np.int64]]] = {}

@@ -619,13 +619,13 @@ def close_border_gap(hand: NDArray[np.bool_], gap: int) -> tuple[NDArray[np.bool
     when it touches none (see :attr:`FeatureConfig.border_gap`), and the side extended
     (``'top'``, ``'bottom'``, ``'left'``, ``'right'``; None and ``hand`` itself when it
     touches a border already, or no border is that near)."""
+    if gap <= 0 or hand[0].any() or hand[-1].any() or hand[:, 0].any() or hand[:, -1].any():
+        return hand, None
     rows, cols = np.nonzero(hand)
-    if gap <= 0 or rows.size == 0:
+    if rows.size == 0:
         return hand, None
     h, w = hand.shape
     first = (rows.min(), h - 1 - rows.max(), cols.min(), w - 1 - cols.max())
-    if min(first) == 0:
-        return hand, None
     lines = (hand[rows.min()], hand[rows.max()], hand[:, cols.min()], hand[:, cols.max()])
     near = [i for i in range(4) if first[i] <= gap]
     if not near:

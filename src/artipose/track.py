@@ -83,7 +83,6 @@ __all__ = [
     "DIRECTION_MARGIN_DEG",
     "poses_json",
     "evaluate_scenarios",
-    "total_interval",
     "untracked_reason",
 ]
 
