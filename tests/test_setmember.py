@@ -730,7 +730,7 @@ def test_envelopes_follow_the_neighbour_rule(seed, a, npts, keep):
     v[0] = v[0, 0]
     n = len(gi)
     samples = sm._ModeSamples(
-        np.zeros((n, a)), np.zeros(n), np.zeros(n), np.ones(n, int), 1, np.ones(a), gi
+        np.zeros((n, a)), np.zeros(n), np.zeros(n), np.ones(n, int), 1, np.ones(a), gi, np.ones(n)
     )
     sel = np.ones(n, dtype=bool)
     lo, hi = sm._envelopes(v, samples, sel)

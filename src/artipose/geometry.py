@@ -40,11 +40,12 @@ def projection_matrix(space: str) -> NDArray[np.float64]:
 def skew(v: ArrayLike) -> NDArray[np.float64]:
     """Cross-product matrix ``[v]x`` with ``[v]x @ p = v x p``; ``v`` of shape (..., 3)."""
     v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
+    out = np.zeros(v.shape[:-1] + (3, 3))
     x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
-    )
+    out[..., 0, 1], out[..., 0, 2] = -w, y
+    out[..., 1, 0], out[..., 1, 2] = w, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
 
 
 def quaternion_identity() -> NDArray[np.float64]:
@@ -102,12 +103,17 @@ def matrix_from_quaternion(q: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrix of a unit quaternion (eq. A.4), shape (..., 4) -> (..., 3, 3)."""
     q = np.asarray(q, dtype=float)
     s, l, m, n = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    rows = [
-        [s * s + l * l - m * m - n * n, 2 * (l * m - s * n), 2 * (l * n + s * m)],
-        [2 * (l * m + s * n), s * s - l * l + m * m - n * n, 2 * (m * n - s * l)],
-        [2 * (l * n - s * m), 2 * (m * n + s * l), s * s - l * l - m * m + n * n],
-    ]
-    return np.stack([np.stack(r, -1) for r in rows], -2)
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = s * s + l * l - m * m - n * n
+    out[..., 0, 1] = 2 * (l * m - s * n)
+    out[..., 0, 2] = 2 * (l * n + s * m)
+    out[..., 1, 0] = 2 * (l * m + s * n)
+    out[..., 1, 1] = s * s - l * l + m * m - n * n
+    out[..., 1, 2] = 2 * (m * n - s * l)
+    out[..., 2, 0] = 2 * (l * n - s * m)
+    out[..., 2, 1] = 2 * (m * n + s * l)
+    out[..., 2, 2] = s * s - l * l - m * m + n * n
+    return out
 
 
 def matrix_from_rotation_vector(omega: ArrayLike) -> NDArray[np.float64]:

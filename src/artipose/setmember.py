@@ -621,6 +621,7 @@ class _ModeSamples:
     n_components: int
     spacing: NDArray[np.float64]  # (a,)
     grid_index: NDArray[np.intp]  # (N, a) index in the grid (for neighbour margins)
+    g: NDArray[np.float64]  # (N,) the mode's g_k(α) at each sample (eq. 5.46)
 
 
 def _image_rows(full: NDArray[np.float64], k: Component) -> NDArray[np.float64]:
@@ -637,9 +638,13 @@ def _mode_value(
     """``g_k(α)`` with ``h*_ik = r_i g_k(α)`` (eq. 5.46); alpha (N, a) -> (N,)."""
     if model.space == "2d":
         return np.cos(alpha[:, 0])
-    rot = matrix_from_quaternion(region.orientation) @ matrix_from_rotation_vector(alpha[:, :3])
+    # only the row L_k R_q R(ω) (3,) is needed, and of it the two in-plane components
+    rq = matrix_from_quaternion(region.orientation)
+    re = matrix_from_rotation_vector(alpha[:, :3])[..., :2]  # (N, 3, 2)
+    rows = rq[:2, 0, None, None] * re[:, 0] + rq[:2, 1, None, None] * re[:, 1]
+    rows = rows + rq[:2, 2, None, None] * re[:, 2]  # (2, N, 2): image axes 0 and 1
+    row = rows[k] if isinstance(k, int) else k[0] * rows[0] + k[1] * rows[1]
     ts = alpha[:, 3]
-    row = _image_rows(rot, k)
     return row[:, 0] * np.cos(ts) + row[:, 1] * np.sin(ts)
 
 
@@ -744,6 +749,7 @@ def _sample_mode(
             n_components=int(count),
             spacing=spacing,
             grid_index=grid_index,
+            g=g[idx],
         )
         # refine: the hull of the feasible samples, one spacing wider
         flo = alpha[idx].min(axis=0) - spacing
@@ -785,33 +791,36 @@ def _envelopes(values: NDArray[np.float64], s: _ModeSamples, sel: NDArray[np.boo
 
 
 def _envelope_rows(v: NDArray[np.float64], gi: NDArray[np.intp]):
-    """The n-D case of :func:`_envelope` for the rows of ``v`` (m, n); ``gi`` (n, a)."""
+    """The n-D case of :func:`_envelope` for the rows of ``v`` (m, n); ``gi`` (n, a).
+
+    The samples are laid into their grid's bounding box, so that a sample's neighbours
+    along each axis are its array neighbours."""
     m, n = v.shape
     a = gi.shape[1]
-    slack = np.zeros((m, n))
-    border = np.zeros(n, dtype=bool)
-    if n > 1:
-        for ax in range(a):
-            others = [gi[:, j] for j in range(a) if j != ax]
-            order = np.lexsort([gi[:, ax], *others])
-            g = gi[order]
-            same_line = np.ones(n - 1, dtype=bool)
-            for j in range(a):
-                if j != ax:
-                    same_line &= g[1:, j] == g[:-1, j]
-            adjacent = same_line & (g[1:, ax] - g[:-1, ax] == 1)
-            d = np.where(adjacent, np.abs(np.diff(v[:, order], axis=1)), 0.0)
-            local = np.zeros((m, n))
-            local[:, :-1] = np.maximum(local[:, :-1], d)
-            local[:, 1:] = np.maximum(local[:, 1:], d)
-            has_next = np.zeros(n, dtype=bool)
-            has_prev = np.zeros(n, dtype=bool)
-            has_next[:-1] = adjacent
-            has_prev[1:] = adjacent
-            back = np.empty(n, dtype=np.intp)
-            back[order] = np.arange(n)
-            slack = np.maximum(slack, local[:, back])
-            border |= ~(has_next & has_prev)[back]
+    g = gi - gi.min(axis=0)
+    box = tuple(int(e) + 1 for e in g.max(axis=0))
+    flat = np.ravel_multi_index(tuple(g.T), box)
+    dense = np.zeros((m, math.prod(box)))
+    dense[:, flat] = v
+    dense = dense.reshape((m, *box))
+    present = np.zeros(box, dtype=bool)
+    present.flat[flat] = True
+    slack = np.zeros((m, *box))
+    inner = np.ones(box, dtype=bool)  # a neighbour on both sides along every axis
+    for ax in range(a):
+        first = tuple(slice(None, -1) if j == ax else slice(None) for j in range(a))
+        last = tuple(slice(1, None) if j == ax else slice(None) for j in range(a))
+        pair = present[first] & present[last]
+        d = np.where(pair, np.abs(np.diff(dense, axis=ax + 1)), 0.0)
+        np.maximum(slack[(slice(None), *first)], d, out=slack[(slice(None), *first)])
+        np.maximum(slack[(slice(None), *last)], d, out=slack[(slice(None), *last)])
+        has_next = np.zeros(box, dtype=bool)
+        has_prev = np.zeros(box, dtype=bool)
+        has_next[first] = pair
+        has_prev[last] = pair
+        inner &= has_next & has_prev
+    slack = slack.reshape(m, -1)[:, flat]
+    border = ~inner.ravel()[flat]
     isolated = slack == 0.0
     some = isolated.any(axis=1) & (~isolated).any(axis=1)
     fill = slack.max(axis=1, keepdims=True)
@@ -982,7 +991,7 @@ def _apply_mode_observation(
         base = y - h0 - (al - eta[:a]) @ m[:a]
         e1 = base - m[a] * (rl - eta[a])
         e2 = base - m[a] * (rh - eta[a])
-        g = _mode_value(model, region, k, al)
+        g = samples.g[sel]
         p1, p2 = g * rl, g * rh
         stack = np.stack(
             [np.minimum(e1, e2), np.maximum(e1, e2), rl, rh, np.minimum(p1, p2), np.maximum(p1, p2)]
