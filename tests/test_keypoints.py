@@ -195,6 +195,34 @@ def test_coco_results_list_and_person(tmp_path):
     with pytest.raises(InputError) as err:
         read_keypoints(path, person=2)
     assert "no frame has a detection 2 (at most 2 per frame" in one_line(err, path)
+    assert kp.crowded == 1  # image 4 held two people to choose from
+
+
+def test_coco_people_without_keypoints_are_not_counted_and_ids_match_as_text(tmp_path):
+    """An annotation with num_keypoints 0 (or a crowd) is no person for --person; image ids
+    written as text match image_ids written as numbers."""
+    rng = np.random.default_rng(4)
+    p = random_points(rng, 2, 17)
+
+    def ann(image_id, pts, **extra):
+        return {"image_id": image_id, "keypoints": [v for u, w in pts for v in (u, w, 2)], **extra}
+
+    empty = {"image_id": 1, "keypoints": [0] * 51, "num_keypoints": 0}
+    crowd = ann(2, p[0] + 50, iscrowd=1)
+    doc = {
+        "images": [{"id": "1"}, {"id": "2"}],
+        "annotations": [empty, ann(1, p[0], num_keypoints=17), crowd, ann(2, p[1])],
+    }
+    path = write(tmp_path, "coco.json", doc)
+    kp = read_keypoints(path)
+    np.testing.assert_array_equal(kp.frames, [0, 1])
+    np.testing.assert_allclose(kp.points, p)
+    assert kp.crowded == 0
+    doc["images"] = [{"id": "a"}, {"id": "b"}]
+    path = write(tmp_path, "ids.json", doc)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path)
+    assert "no annotation's image_id is the id of an image" in one_line(err, path)
 
 
 def test_coco_wholebody_hands_and_body(tmp_path):
@@ -296,6 +324,97 @@ def test_normalised_coordinates_without_image_size(tmp_path):
     with pytest.raises(InputError) as err:
         read_keypoints(path)
     assert "image_width" in one_line(err, path)
+    # one landmark off screen (MediaPipe's pose puts hidden feet below y = 1) is no px
+    pts[1, 20] = (0.4, 1.62)
+    path = write(tmp_path, "offscreen.json", mediapipe_doc(pts, size=None))
+    with pytest.raises(InputError) as err:
+        read_keypoints(path)
+    assert "look normalised" in one_line(err, path)
+
+
+def test_an_image_size_on_some_frames_or_with_px_is_refused(tmp_path):
+    rng = np.random.default_rng(7)
+    px = random_points(rng, 3, 21)
+    doc = mediapipe_doc(px, size=None)
+    doc["frames"][0].update(image_width=640, image_height=480)  # frame 0 only
+    path = write(tmp_path, "partial.json", doc)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path)
+    assert "frame 0 gives image_width and image_height and frame 1 does not" in one_line(err, path)
+    doc = mediapipe_doc(px, size=None)
+    doc.update(image_width=640, image_height=480)  # px written beside an image size
+    path = write(tmp_path, "px.json", doc)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path)
+    assert "px already?" in one_line(err, path)
+    # an image size on every frame is the top-level one
+    doc = mediapipe_doc(px)
+    for frame in doc["frames"]:
+        frame.update(image_width=640, image_height=480)
+    del doc["image_width"], doc["image_height"]
+    np.testing.assert_allclose(read_keypoints(write(tmp_path, "each.json", doc)).points, px)
+
+
+def test_mediapipe_holistic_keyed_frames_and_frame_numbers(tmp_path):
+    """Holistic's left/right_hand_landmarks beside pose_landmarks; frames keyed by their
+    number; frame numbers as digit strings or under frame_index."""
+    rng = np.random.default_rng(8)
+    right, left = random_points(rng, 2, 21), random_points(rng, 2, 21)
+    pose = random_points(rng, 2, 33)
+
+    def marks(p):
+        return [{"x": u / 640, "y": v / 480} for u, v in p]
+
+    frames = [
+        {
+            "frame": "0007" if t == 0 else None,
+            "pose_landmarks": marks(pose[t]),
+            "right_hand_landmarks": marks(right[t]),
+            "left_hand_landmarks": marks(left[t]),
+        }
+        for t in range(2)
+    ]
+    del frames[1]["frame"]
+    frames[1]["frame_index"] = 9
+    doc = {"image_width": 640, "image_height": 480, "frames": frames}
+    path = write(tmp_path, "holistic.json", doc)
+    kp = read_keypoints(path, part="right_hand")
+    np.testing.assert_array_equal(kp.frames, [7, 9])
+    np.testing.assert_allclose(kp.points, right)
+    np.testing.assert_allclose(read_keypoints(path, part="left_hand").points, left)
+    np.testing.assert_allclose(read_keypoints(path, part="body").points, pose)
+    keyed = {"image_width": 640, "image_height": 480}
+    keyed.update({str(12 - 5 * t): {"landmarks": marks(right[t])} for t in range(2)})
+    kp = read_keypoints(write(tmp_path, "keyed.json", keyed))
+    np.testing.assert_array_equal(kp.frames, [7, 12])  # sorted by number
+    np.testing.assert_allclose(kp.points, right[::-1])
+
+
+def test_one_hand_beside_its_label_is_that_hand(tmp_path):
+    """hand_landmarks[0] saved with handedness[0]: a left hand is not read as the right."""
+    rng = np.random.default_rng(9)
+    pts = random_points(rng, 2, 21)
+    doc = mediapipe_doc(pts)
+    for frame in doc["frames"]:
+        frame["handedness"] = [{"category_name": "Left", "score": 0.97}]
+    path = write(tmp_path, "left.json", doc)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, part="right_hand")
+    assert "the left hand has keypoints (--hand left)" in one_line(err, path)
+    np.testing.assert_allclose(read_keypoints(path, part="left_hand").points, pts)
+
+
+def test_unset_visibility_is_named(tmp_path):
+    rng = np.random.default_rng(10)
+    path = write(
+        tmp_path,
+        "zero.json",
+        mediapipe_doc(random_points(rng, 2, 21), visibility=np.zeros((2, 21))),
+    )
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, min_confidence=0.5)
+    assert "--min-confidence 0 reads the points" in one_line(err, path)
+    assert np.isfinite(read_keypoints(path).points).all()
 
 
 def test_frames_with_different_counts_and_duplicates(tmp_path):

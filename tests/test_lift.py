@@ -170,6 +170,25 @@ def test_outlier_frame_is_skipped(tmp_path):
     assert res.contains_angles(theta[:, 1:])[keep].all()
 
 
+@settings(max_examples=6, deadline=None)
+@given(seed=SEEDS)
+def test_an_observation_bound_far_too_small_leaves_outliers_not_an_empty_set(seed):
+    """Points off by up to 6 px read with a 0.5 px bound: some frames fit every box alone
+    but no part of any box together with the frames before (the bisection then keeps
+    nothing). Such a frame is an outlier like one that fits no box; the boxes kept are
+    never empty and only tighten."""
+    points, X, theta, lengths, rules = chain_sequence(seed, 3, 30, 6.0)
+    config = LiftConfig(observation_bound=0.5, max_boxes=300)
+    res = lift_chain(points, rules, config=config, max_length=3 * lengths.max())
+    assert res.boxes > 0
+    assert np.all(res.lengths[:, 0] <= res.lengths[:, 1])
+    run = res.running
+    assert np.all(np.diff(run[..., 0], axis=0) >= -1e-9)
+    assert np.all(np.diff(run[..., 1], axis=0) <= 1e-9)
+    for t in np.flatnonzero(res.outliers):
+        assert len(res.hypotheses[t]) == 2**3  # an outlier is reported as unobserved
+
+
 # ------------------------------------------------------------------------------ depth flips
 
 
@@ -521,6 +540,28 @@ def test_lift_person_and_angle_change_on_the_command_line(tmp_path, capsys):
                 else:
                     outside_small += not inside
     assert outside_small >= 2  # not the first person's: its bones are 1.5 times shorter
+    # without --quiet the summary says that --person chose by place in 9 crowded frames
+    assert main([*args[:-1], "--out", str(tmp_path / "b")]) == 0
+    out = capsys.readouterr().out
+    assert "note: 9 frame(s) hold several detections; --person 1" in out
+    assert "outlier" not in out
+
+
+def test_lift_says_when_many_frames_are_outliers(tmp_path, capsys):
+    """Points off by up to 6 px lifted with --noise 0.5: the summary names the outliers
+    and what they say about the noise bound."""
+    T = 40
+    shape, poses, kp3 = hand_sequence(T, 0)
+    rng = np.random.default_rng(0)
+    pts = kp3[..., :2] + rng.uniform(-6.0, 6.0, (T, 21, 2))
+    doc = mediapipe_json(pts, range(T), np.ones((T, 21)))
+    path = tmp_path / "noisy.json"
+    path.write_text(json.dumps(doc))
+    args = ["lift", str(path), "--skeleton", "hand", "--noise", "0.5", "--out", str(tmp_path / "o")]
+    assert main(args) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert "observed chain frames were outliers, left out" in out
+    assert "--noise 0.5 px" in out
 
 
 def test_lift_angle_change_bounds_a_missing_frame_by_its_neighbours(tmp_path, capsys):

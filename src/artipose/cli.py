@@ -706,6 +706,20 @@ def _lift(args: argparse.Namespace) -> int:
             else:
                 patterns = f"not seen in any frame (all {2**c.links} depth patterns open)"
             print(f"  {c.name:<12} lengths {bones} px; {patterns}{extra}")
+        if keypoints.crowded:
+            print(
+                f"  note: {keypoints.crowded} frame(s) hold several detections; --person "
+                f"{args.person} takes the one at that place in each frame, which need not be "
+                "the same object in every frame"
+            )
+        seen = sum(int(c.observed.sum()) for c in result.chains)
+        rejected = sum(int(c.outliers.sum()) for c in result.chains)
+        if rejected > 0.1 * seen:
+            print(
+                f"  note: {rejected} of {seen} observed chain frames were outliers, left out: "
+                f"the points moved more than --noise {args.noise:g} px allows; the bounds "
+                "hold only if --noise bounds the detector's error"
+            )
         print(f"wrote {', '.join(written)} to {out}")
     return EXIT_OK
 

@@ -10,20 +10,25 @@ predicts through them. A point with a NaN or null coordinate, or with a confiden
 Formats
 -------
 ``mediapipe``
-    A JSON object ``{"image_width": W, "image_height": H, "frames": [...]}`` or a bare list
-    of frames. A frame is an object ``{"frame": N, "landmarks": [...]}`` (``frame``
+    A JSON object ``{"image_width": W, "image_height": H, "frames": [...]}``, a bare list
+    of frames, or frames keyed by their number (``{"0": {...}, ...}``, also under
+    ``frames``). A frame is an object ``{"frame": N, "landmarks": [...]}`` (``frame``, or
+    ``frame_index``, ``frame_id``, ``frame_number``: an integer or a string of digits;
     optional: the position in the list) whose landmarks are objects
     ``{"x": .., "y": .., "z": .., "visibility": ..}`` or lists ``[x, y, z, visibility]``.
-    With ``image_width``/``image_height`` (top level or per frame) ``x`` and ``y`` are
-    MediaPipe's normalised coordinates and are multiplied by them; without, they are px.
-    ``z`` is ignored (MediaPipe's depth is relative and unbounded). The confidence is
-    ``visibility``, else ``presence``, else ``score``, else 1. The landmark list may also
-    be under ``landmark``, ``pose_landmarks``, ``hand_landmarks`` or
-    ``multi_hand_landmarks``, and may be wrapped as ``{"landmark": [...]}`` (a
-    ``NormalizedLandmarkList`` passed through ``MessageToDict``). A list of several
-    landmark lists (several hands or people) is resolved by ``part`` against the
-    frame's ``handedness`` / ``multi_handedness`` labels when both are given (``person``
-    then counts among the hands with that label), else by ``person`` (an index).
+    With ``image_width``/``image_height`` (top level, or on every frame) ``x`` and ``y``
+    are MediaPipe's normalised coordinates and are multiplied by them; without, they are
+    px. A size on some frames only, values beyond ``[-0.5, 1.5]`` for most points beside
+    a size, or at least 90 % of the values within it without one, are refused: the scale
+    would be a guess. ``z`` is ignored (MediaPipe's depth is relative and unbounded). The
+    confidence is ``visibility``, else ``presence``, else ``score``, else 1. The landmark
+    list may also be under ``landmark``, ``pose_landmarks``, ``hand_landmarks`` or
+    ``multi_hand_landmarks`` (for a hand ``part``, Holistic's ``right_hand_landmarks`` /
+    ``left_hand_landmarks`` first), and may be wrapped as ``{"landmark": [...]}`` (a
+    ``NormalizedLandmarkList`` passed through ``MessageToDict``). The landmark lists
+    (several hands or people, or one) are resolved by ``part`` against the frame's
+    ``handedness`` / ``multi_handedness`` labels when both are given (``person`` then
+    counts among the hands with that label), else by ``person`` (an index).
 ``coco``
     The COCO keypoint format: ``{"images": [...], "annotations": [...]}`` with
     ``annotations[i].keypoints = [x1, y1, v1, x2, ...]`` in px and ``image_id``. Frames are
@@ -32,7 +37,9 @@ Formats
     frame. ``v = 0`` (not labelled) is unobserved; otherwise the confidence is ``v`` (or
     the detector's score in the third place). A bare list of annotations (the COCO
     results format) is read too: frames are the integer ``image_id`` values. Several
-    annotations on one image: the ``person``-th in file order.
+    annotations on one image: the ``person``-th in file order, crowd annotations
+    (``iscrowd``) and people with ``num_keypoints`` 0 not counted. Image ids and
+    ``image_id`` values that differ only as text and number (``"7"`` and ``7``) match.
 ``coco-wholebody``
     COCO with ``lefthand_kpts`` / ``righthand_kpts`` (21 points each) beside the 17 body
     ``keypoints``, or a flat ``keypoints`` of 133 points (body 17, feet 6, face 68, left
@@ -71,6 +78,7 @@ _LANDMARK_KEYS = (
     "multi_hand_landmarks",
 )
 _HANDEDNESS_KEYS = ("handedness", "multi_handedness")
+_FRAME_KEYS = ("frame", "frame_index", "frame_id", "frame_number")
 _WHOLEBODY_SLICES = {
     "body": slice(0, 17),
     "left_hand": slice(91, 112),
@@ -94,6 +102,9 @@ class Keypoints:
         The detector's confidence of each point (NaN where the point was missing).
     frames : (T,) int array
         Frame number of each row, strictly increasing (gaps: frames without a detection).
+    crowded : int
+        Frames that held several detections to choose from (``person`` picked one by
+        its place in the frame, which need not be the same object in every frame).
     """
 
     path: str
@@ -101,6 +112,7 @@ class Keypoints:
     points: NDArray[np.float64]
     confidence: NDArray[np.float64]
     frames: NDArray[np.int64]
+    crowded: int = 0
 
     @property
     def count(self) -> int:
@@ -159,7 +171,11 @@ def detect_format(data: Any) -> str:
 
 
 def _stack(
-    path: str, fmt: str, rows: list[tuple[int, list[tuple[float, float, float]]]], min_conf: float
+    path: str,
+    fmt: str,
+    rows: list[tuple[int, list[tuple[float, float, float]]]],
+    min_conf: float,
+    crowded: int = 0,
 ) -> Keypoints:
     """Rows ``(frame, [(u, v, confidence), ...])`` to a :class:`Keypoints`."""
     if not rows:
@@ -190,8 +206,13 @@ def _stack(
             if np.isfinite(arr[..., :2]).all(axis=-1).any()
             else "every point is missing or NaN"
         )
+        if np.nan_to_num(conf).max() == 0 and min_conf > 0:
+            why += (
+                " (all are 0 or null: the file's visibility may be unset, as MediaPipe's "
+                "hand landmarker leaves it; --min-confidence 0 reads the points)"
+            )
         raise _NothingObserved(f"{path}: no keypoint is observed in any frame: {why}")
-    return Keypoints(path, fmt, pts, conf, frames)
+    return Keypoints(path, fmt, pts, conf, frames, crowded)
 
 
 class _NothingObserved(InputError):
@@ -210,7 +231,8 @@ def _no_detection(path: str, person: int, most: int, what: str = "") -> InputErr
 # ------------------------------------------------------------------------------ MediaPipe
 
 
-def _landmark(path: str, where: str, item: Any, size: tuple[float, float] | None):
+def _landmark(path: str, where: str, item: Any) -> tuple[float, float, float]:
+    """``(x, y, confidence)`` of one landmark as written (normalised or px)."""
     if isinstance(item, dict):
         x, y = _number(item.get("x")), _number(item.get("y"))
         conf = 1.0
@@ -223,8 +245,6 @@ def _landmark(path: str, where: str, item: Any, size: tuple[float, float] | None
         conf = _number(item[3]) if len(item) >= 4 else 1.0
     else:
         raise InputError(f"{path}: {where}: a landmark must be an object with x and y or a list")
-    if size is not None:
-        x, y = x * size[0], y * size[1]
     return x, y, conf
 
 
@@ -270,6 +290,8 @@ def _detections(frame: dict, value: list, part: str) -> list:
     if part in ("left_hand", "right_hand"):
         for key in _HANDEDNESS_KEYS:
             labels = frame.get(key)
+            if len(value) == 1 and isinstance(labels, dict):
+                labels = [labels]  # one hand's landmarks beside its one label
             if isinstance(labels, list) and len(labels) == len(value):
                 want = part.split("_")[0]
                 return [
@@ -280,71 +302,115 @@ def _detections(frame: dict, value: list, part: str) -> list:
     return value
 
 
-def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: float) -> Keypoints:
-    top_size = None
-    if isinstance(data, dict):
-        top_size = _image_size(path, "the file", data)
-        frames = data.get("frames")
-        if not isinstance(frames, list):
-            raise InputError(
-                f"{path}: expected MediaPipe JSON: an object with a 'frames' list, or a list "
-                "of frames (or COCO: 'annotations')"
-            )
-    elif isinstance(data, list):
-        frames = data
-    else:
+def _frame_list(path: str, data: Any) -> tuple[list[tuple[Any, Any]], Any]:
+    """``[(default number, frame), ...]`` and the top-level object (or None) of a
+    MediaPipe file: a list of frames, ``{"frames": [...]}``, or frames keyed by their
+    number (``{"0": {...}, ...}``, also under ``frames``)."""
+    top = data if isinstance(data, dict) else None
+    frames = data.get("frames", data) if isinstance(data, dict) else data
+    if isinstance(frames, dict):
+        keyed = {k: v for k, v in frames.items() if k not in ("image_width", "image_height")}
+        if keyed and all(isinstance(k, str) and k.strip().isdigit() for k in keyed):
+            return sorted(((int(k), v) for k, v in keyed.items()), key=lambda kv: kv[0]), top
+        raise InputError(
+            f"{path}: expected MediaPipe JSON: an object with a 'frames' list, a list of "
+            "frames, or frames keyed by their number (or COCO: 'annotations')"
+        )
+    if not isinstance(frames, list):
         raise InputError(f"{path}: expected MediaPipe JSON: a list of frames")
+    return list(enumerate(frames)), top
+
+
+def _frame_number(path: str, where: str, frame: dict, default: Any) -> int:
+    """The frame's own number (``frame``, ``frame_index``, ``frame_id`` or
+    ``frame_number``: an integer or a string of digits), else ``default``."""
+    key = next((k for k in _FRAME_KEYS if k in frame), None)
+    number = default if key is None else frame[key]
+    if isinstance(number, str) and number.strip().isdigit():
+        number = int(number)
+    if isinstance(number, bool) or not isinstance(number, int) or number < 0:
+        raise InputError(f"{path}: {where}: '{key or 'frame'}' must be a non-negative integer")
+    return number
+
+
+def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: float) -> Keypoints:
+    entries, top = _frame_list(path, data)
+    top_size = None if top is None else _image_size(path, "the file", top)
+    keys = _LANDMARK_KEYS
+    if part in ("left_hand", "right_hand"):  # Holistic: left/right_hand_landmarks
+        keys = (f"{part.split('_')[0]}_hand_landmarks", *keys)
     rows = []
+    sizes: list[tuple[float, float] | None] = []
     most = 0  # the most detections in one frame (of the hand asked for, where labelled)
     labelled = False
-    px_scale_unknown = top_size is None
-    for pos, frame in enumerate(frames):
+    crowded = 0
+    for pos, frame in entries:
         where = f"frame {pos}"
         if isinstance(frame, list):  # a bare landmark list per frame
             frame = {"landmarks": frame}
         if not isinstance(frame, dict):
             raise InputError(f"{path}: {where}: expected an object with 'landmarks'")
-        number = frame.get("frame", pos)
-        if isinstance(number, bool) or not isinstance(number, int) or number < 0:
-            raise InputError(f"{path}: {where}: 'frame' must be a non-negative integer")
+        number = _frame_number(path, where, frame, pos)
         where = f"frame {number}"
         size = _image_size(path, where, frame) or top_size
-        px_scale_unknown &= size is None
-        key = next((k for k in _LANDMARK_KEYS if k in frame), None)
+        key = next((k for k in keys if k in frame), None)
         if key is None:
-            raise InputError(
-                f"{path}: {where}: no landmarks (expected one of {', '.join(_LANDMARK_KEYS)})"
-            )
+            raise InputError(f"{path}: {where}: no landmarks (expected one of {', '.join(keys)})")
         value = frame[key]
         if value is None or value == []:
             continue  # nothing detected in this frame
         if _is_landmark_list(value):
-            most = max(most, 1)
-            if person > 0:  # one detection: the frame has no detection ``person``
-                continue
-            marks = _unwrap(value)
-        elif isinstance(value, list) and all(_is_landmark_list(v) for v in value):
-            found = _detections(frame, value, part)
-            labelled |= found is not value
-            most = max(most, len(found))
-            if person >= len(found):
-                continue
-            marks = _unwrap(found[person])
-        else:
+            value = [value]  # one detection (beside its handedness label, if any)
+        elif not (isinstance(value, list) and all(_is_landmark_list(v) for v in value)):
             raise InputError(f"{path}: {where}: '{key}' is not a list of landmarks")
-        rows.append((number, [_landmark(path, where, m, size) for m in marks]))
+        found = _detections(frame, value, part)
+        labelled |= found is not value
+        most = max(most, len(found))
+        crowded += len(found) > 1
+        if person >= len(found):
+            continue
+        rows.append((number, [_landmark(path, where, m) for m in _unwrap(found[person])]))
+        sizes.append(size)
     if not rows and person > 0 and most > 0:
         what = f" labelled {part.split('_')[0]!r}" if labelled else ""
         raise _no_detection(path, person, most, what)
-    kp = _stack(path, "mediapipe", rows, min_conf)
-    if px_scale_unknown:
-        finite = kp.points[np.isfinite(kp.points)]
-        if finite.size >= 6 and np.all((finite >= -0.5) & (finite <= 1.5)):
-            raise InputError(
-                f"{path}: the coordinates look normalised (all within [0, 1]) but the file "
-                "has no image_width and image_height to turn them into px"
-            )
-    return kp
+    _check_scale(path, rows, sizes)
+    rows = [
+        (n, p if z is None else [(x * z[0], y * z[1], c) for x, y, c in p])
+        for (n, p), z in zip(rows, sizes, strict=True)
+    ]
+    return _stack(path, "mediapipe", rows, min_conf, crowded)
+
+
+def _check_scale(
+    path: str, rows: list[tuple[int, list]], sizes: list[tuple[float, float] | None]
+) -> None:
+    """Refuse coordinates whose scale the file leaves unclear: an image size on some
+    frames only, normalised-looking coordinates without one, px with one."""
+    given = [z is not None for z in sizes]
+    if any(given) and not all(given):
+        with_size = next(n for (n, _), g in zip(rows, given, strict=True) if g)
+        without = next(n for (n, _), g in zip(rows, given, strict=True) if not g)
+        raise InputError(
+            f"{path}: frame {with_size} gives image_width and image_height and frame "
+            f"{without} does not; give them on every frame or once at the top level"
+        )
+    raw = np.array([c for _, p in rows for x, y, _ in p for c in (x, y)], dtype=float)
+    raw = raw[np.isfinite(raw)]
+    if raw.size < 6:
+        return
+    unit = float(np.mean((raw >= -0.5) & (raw <= 1.5)))  # share that looks normalised
+    if not any(given) and unit >= 0.9:
+        raise InputError(
+            f"{path}: the coordinates look normalised ({unit:.0%} within [0, 1]) but the "
+            "file has no image_width and image_height to turn them into px"
+        )
+    if any(given) and unit < 0.5:
+        raise InputError(
+            f"{path}: image_width and image_height are given, so x and y should be "
+            f"MediaPipe's normalised coordinates, but they reach {float(np.abs(raw).max()):g}: "
+            "px already? (then leave the image size out)"
+        )
 
 
 def _image_size(path: str, where: str, obj: dict) -> tuple[float, float] | None:
@@ -415,6 +481,8 @@ def _read_coco(
     for k, ann in enumerate(anns):
         if not isinstance(ann, dict) or "image_id" not in ann:
             raise InputError(f"{path}: annotation {k}: expected an object with 'image_id'")
+        if ann.get("iscrowd") or (fmt == "coco" and ann.get("num_keypoints") == 0):
+            continue  # a crowd region, or a person with no keypoint labelled
         by_image.setdefault(ann["image_id"], []).append(ann)
     if images is not None:
         if not isinstance(images, list) or not all(
@@ -427,6 +495,14 @@ def _read_coco(
         else:
             numbers = list(range(len(images)))
         order = list(zip(numbers, ids, strict=True))
+        if by_image and not any(i in by_image for i in ids):
+            by_text = {str(i): v for i, v in by_image.items()}
+            if not any(str(i) in by_text for i in ids):
+                raise InputError(
+                    f"{path}: no annotation's image_id is the id of an image (ids like "
+                    f"{ids[0]!r}, image_ids like {next(iter(by_image))!r})"
+                )
+            by_image = {i: by_text[str(i)] for i in ids if str(i) in by_text}  # '7' and 7
     else:
         if not all(isinstance(i, int) and not isinstance(i, bool) for i in by_image):
             raise InputError(
@@ -434,15 +510,17 @@ def _read_coco(
             )
         order = sorted((int(i), i) for i in by_image)
     rows = []
+    crowded = 0
     for number, image_id in order:
         found = by_image.get(image_id, [])
+        crowded += len(found) > 1
         if person >= len(found):
             continue
         where = f"image {image_id!r}"
         rows.append((number, _annotation_points(path, where, found[person], fmt, part)))
     if not rows and person > 0 and by_image:
         raise _no_detection(path, person, max(len(v) for v in by_image.values()))
-    return _stack(path, fmt, rows, min_conf)
+    return _stack(path, fmt, rows, min_conf, crowded)
 
 
 # ------------------------------------------------------------------------------ entry point

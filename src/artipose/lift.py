@@ -63,7 +63,7 @@ import csv
 import itertools
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -522,6 +522,7 @@ def lift_chain(
     name: str = "chain",
     max_length: float | ArrayLike | None = None,
     progress: bool = False,
+    on_frame: Callable[[], object] | None = None,
 ) -> ChainLift:
     """Bound the bone lengths, joint angles and depth signs of one chain over a sequence.
 
@@ -539,6 +540,8 @@ def lift_chain(
     joints : names of the joints (default ``j0..jn``); ``name`` the chain's name.
     max_length : float or (n,) array, optional
         Upper bound of each bone, px; overrides ``config.max_length``.
+    progress : show a progress bar over the frames; ``on_frame`` is called after each
+        frame (an outer progress bar's update).
 
     A frame that no box of lengths is consistent with (an error beyond the bound) is
     treated as an outlier, as :func:`artipose.setmember.step` does (thesis sec. 5.6,
@@ -589,12 +592,21 @@ def lift_chain(
             good = np.all(nlo <= hi, axis=1)
             good[good] = _consistent(bones, nlo[good], hi[good], np.array([t]), r, config.chunk)
             if good.any():
+                # boxes that each fit every frame alone may have no part that fits them
+                # all together: then the frame is an outlier too
+                nlo, nhi = _refine(
+                    bones, nlo[good], hi[good], np.array([*seen, t]), r, config, floor
+                )
+                good = np.ones(nlo.shape[0], dtype=bool)
+            if good.any():
                 seen.append(t)
-                lo, hi = _refine(bones, nlo[good], hi[good], np.array(seen), r, config, floor)
+                lo, hi = nlo, nhi
             else:
                 outliers[t] = True  # nothing consistent: keep the boxes, skip the frame
         running[t, :, 0] = lo.min(axis=0)
         running[t, :, 1] = hi.max(axis=0)
+        if on_frame is not None:
+            on_frame()
     # every box left is consistent with every frame: each was checked against the frames
     # before it was made and against each frame that came after
     if outliers.any() and not seen:
@@ -738,22 +750,24 @@ def lift(
         raise ValueError("no keypoint is observed in any frame (all missing or NaN)")
     limit = config.max_length if config.max_length is not None else _extent(keypoints.points)
     chains = []
-    bar = tqdm(sk.chains, disable=not progress, desc="lift", unit="chain")
-    for chain in bar:
-        bar.set_postfix_str(chain.name, refresh=False)
-        pts = keypoints.points[:, list(sk.indices(layout, chain))]
-        chains.append(
-            lift_chain(
-                pts,
-                tables[chain.table],
-                frames=keypoints.frames,
-                config=config,
-                joints=chain.joints,
-                name=chain.name,
-                max_length=limit,
-                progress=False,  # one bar over the chains: nested bars move the cursor
+    span = int(keypoints.frames[-1] - keypoints.frames[0] + 1)
+    # one bar over every chain's frames: nested bars move the cursor
+    with tqdm(total=span * len(sk.chains), disable=not progress, desc="lift", unit="frame") as bar:
+        for chain in sk.chains:
+            bar.set_postfix_str(chain.name, refresh=False)
+            pts = keypoints.points[:, list(sk.indices(layout, chain))]
+            chains.append(
+                lift_chain(
+                    pts,
+                    tables[chain.table],
+                    frames=keypoints.frames,
+                    config=config,
+                    joints=chain.joints,
+                    name=chain.name,
+                    max_length=limit,
+                    on_frame=bar.update,
+                )
             )
-        )
     return LiftResult(
         skeleton=sk.name,
         layout=layout,
@@ -774,6 +788,8 @@ CONVENTIONS = {
     "lengths": "px (image units; the object's scale is whatever the camera makes it)",
     "angles": "rad in [-pi, pi]; theta_i is the flexion at joint i of the chain (from its "
     "root), its sign relative to the chain's plane as the constraints fix it",
+    "depth": "per frame and bone, bounds of |z|: how far (px) its end lies from its start "
+    "along the viewing direction, whichever way (the sign is in the hypotheses)",
     "hypotheses": "one character per bone: '+' its end is farther from the camera than its "
     "start, '-' nearer; every pattern comes with its mirror (orthographic camera)",
 }
