@@ -104,8 +104,47 @@ def test_otsu_on_noisy_grey_blob() -> None:
     # a colour version of the same picture segments the same way
     rgb = np.repeat(img[:, :, None], 3, axis=2)
     np.testing.assert_array_equal(segment(rgb), mask)
-    # as_mask: any nonzero pixel is hand, so the noisy background is hand too
-    assert segment(img, as_mask=True).sum() == np.count_nonzero(img)
+    # as_mask on an image of many levels (a mask stored lossily): above half of 255
+    np.testing.assert_array_equal(segment(img, as_mask=True), img > 127.5)
+
+
+@pytest.mark.parametrize("sigma", [2.0, 4.0, 8.0])
+def test_sensor_noise_on_a_dark_frame_is_no_hand(sigma: float) -> None:
+    """A dark frame before the hand comes in: Otsu splits its noise into blobs at a few
+    grey levels apart, which is no hand; the same frame with a bright hand in it is."""
+    rng = np.random.default_rng(int(sigma))
+    dark = np.clip(18.0 + rng.normal(0.0, sigma, (120, 160)), 0, 255).astype(np.uint8)
+    assert not segment(dark).any()
+    assert not segment(np.repeat(dark[:, :, None], 3, axis=2)).any()
+    blob = disk((120, 160), (60, 80), 25)
+    lit = np.where(blob, 150, dark).astype(np.uint8)
+    assert np.count_nonzero(segment(lit) != blob) < 0.01 * blob.size
+
+
+def test_a_mask_stored_lossily_is_read_at_half_scale() -> None:
+    """A mask through a lossy codec: edge and background values near 0 and 255 (many
+    levels); --mask takes the pixels above half of full scale, not every nonzero one."""
+    rng = np.random.default_rng(4)
+    blob = disk((90, 120), (45, 60), 20)
+    noisy = np.where(blob, 255 - rng.integers(0, 20, blob.shape), rng.integers(0, 20, blob.shape))
+    noisy = noisy.astype(np.uint8)
+    assert len(np.unique(noisy)) > 16
+    np.testing.assert_array_equal(segment(noisy, as_mask=True), blob)
+    np.testing.assert_array_equal(segment(blob.astype(np.uint8), as_mask=True), blob)  # 0/1
+
+
+def test_a_folder_of_images_of_two_sizes_is_refused(tmp_path: Path) -> None:
+    """A frame of another size (a second camera, a thumbnail left in the folder) is named
+    before anything is read."""
+    for k in range(3):
+        iio.imwrite(tmp_path / f"{k:04d}.png", np.zeros((24, 32), np.uint8))
+    iio.imwrite(tmp_path / "thumb.png", np.zeros((6, 8), np.uint8))
+    with pytest.raises(InputError) as err:
+        read_frames(tmp_path)
+    text = str(err.value)
+    assert "\n" not in text and text.startswith(str(tmp_path / "thumb.png"))
+    assert "8x6 px, unlike the 32x24 of the frames before it (from 0000.png)" in text
+    assert len(list(read_frames(tmp_path, select=range(0, 3)))) == 3  # the range leaves it out
 
 
 def test_as_mask_and_uniform_images(tmp_path: Path) -> None:

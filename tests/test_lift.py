@@ -409,9 +409,15 @@ def test_lift_hand_from_mediapipe_json(tmp_path, capsys):
     assert hi - lo > (seen_hi - seen_lo) + 0.05
     lengths = read_csv(out / "lengths.csv")
     assert len(lengths) == 5 * 3 + 5
+    assert all(float(r["lower_px"]) <= float(r["upper_px"]) for r in lengths)
     angles = read_csv(out / "angles.csv")
     assert len(angles) == T * 5 * 2
     assert {r["angle"] for r in angles} == {"theta2", "theta3"}
+    assert all(float(r["lower_rad"]) <= float(r["upper_rad"]) for r in angles)
+    by_frame = {int(r["frame"]): r["observed"] for r in angles if r["chain"] == "index"}
+    chain = by_name["index"]["frames"]
+    assert set(by_frame) == {f["frame"] for f in chain}
+    assert all(by_frame[f["frame"]] == str(int(f["observed"] and not f["outlier"])) for f in chain)
     hyps = read_csv(out / "hypotheses.csv")
     assert len(hyps) == T * len(sk.chains)
     for name in ("lengths.png", "angles.png"):

@@ -415,8 +415,9 @@ def damaged(seq, sim_dir, tmp_path_factory) -> Path:
     (d / "0002.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)
     write_png(d / "0003.png", np.zeros_like(seq.masks[3]))
     out = d.parent / "damaged-out"
-    code, _, err = track(str(d), "--out", str(out), "--beam", "1")
+    code, stdout, err = track(str(d), "--out", str(out), "--beam", "1")
     assert code == 0, err
+    assert "  unreadable: 0002.png (not a readable image" in stdout  # named, with why
     return out
 
 
@@ -540,6 +541,15 @@ def test_video_input(seq, sim_dir, tmp_path):
     (tmp_path / "truth.json").unlink()
     code, stdout, err = track(str(video), "--out", str(out), "--beam", "1")
     assert code == 0 and "note:" not in stdout and not (out / "metrics.json").exists()
+    # a truth for another image size (the video was rescaled, say) is not compared at all
+    truth = json.loads((sim_dir / "truth.json").read_text())
+    w, h = truth["image_size"]
+    truth["image_size"] = [2 * w, 2 * h]
+    (tmp_path / "truth.json").write_text(json.dumps(truth))
+    code, stdout, err = track(str(video), "--out", str(out), "--beam", "1")
+    assert code == 0, err
+    assert f"is for {2 * w}x{2 * h} images and the input's are {w}x{h}: not compared" in stdout
+    assert not (out / "metrics.json").exists() and "keypoint error" not in stdout
 
 
 def test_broken_truth_is_an_input_error_before_tracking(small_dir, tmp_path):

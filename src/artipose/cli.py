@@ -564,11 +564,17 @@ def _track(args: argparse.Namespace) -> int:
     statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
     print(
         f"track {args.input} (beam {s['beam']}, {s['side']} hand): {report.frames} frames "
-        f"({statuses}) in {elapsed:.1f} s, {s['seconds_per_frame']:.3g} s per frame, "
+        f"({statuses}) in {elapsed:.1f} s; per frame {s['seconds_per_frame']:.3g} s "
+        f"tracking, {elapsed / max(1, report.frames):.3g} s with reading and writing; "
         f"{s['candidates_per_frame']:.0f} candidates per frame"
     )
     if s.get("untracked"):
         print(f"  no frame tracked: {s['untracked']}")
+    if s.get("unreadable"):
+        more = s["statuses"].get("unreadable", 0) - len(s["unreadable"])
+        print(
+            f"  unreadable: {'; '.join(s['unreadable'])}" + (f"; {more} more" if more > 0 else "")
+        )
     if s.get("truth_note"):
         print(f"  note: {s['truth_note']}")
     if report.metrics is not None:
@@ -603,9 +609,9 @@ def _run(args: argparse.Namespace) -> int:
     s = report.summary
     statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
     print(
-        f"run {s['input']}: {s['frames']} frames ({statuses}) in {elapsed:.1f} s; stage 1 "
-        f"{s['stage1_seconds_per_frame']:.3g} s, stage 2 {s['stage2_seconds_per_frame']:.3g} s "
-        "per frame"
+        f"run {s['input']}: {s['frames']} frames ({statuses}) in {elapsed:.1f} s; per frame "
+        f"stage 1 {s['stage1_seconds_per_frame']:.3g} s (reading, tracking and its outputs), "
+        f"stage 2 {s['stage2_seconds_per_frame']:.3g} s"
     )
     if s.get("truth_note"):
         print(f"  note: {s['truth_note']}")

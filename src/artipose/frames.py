@@ -15,8 +15,10 @@ INPUT is one of
 
 Segmentation (:func:`segment`): the hand is bright on a dark background. A binary image
 (two distinct values) is taken as it is, the brighter value being the hand; any other
-image is thresholded with Otsu's method on its grey levels. With ``as_mask`` every
-nonzero pixel is hand.
+image is thresholded with Otsu's method on its grey levels (a split of less than
+:data:`MIN_CONTRAST` is noise: no hand). With ``as_mask`` the images are masks: nonzero
+is hand, or above half of full scale for a mask stored lossily. Every image of a folder
+must have one size.
 
 Problems with INPUT as a whole are an :class:`~artipose.modelfile.InputError` whose
 message is one line, ``PATH: what is wrong``. A single unreadable image inside a folder
@@ -48,6 +50,7 @@ __all__ = [
     "segment",
     "truth_path",
     "count_frames",
+    "MIN_CONTRAST",
 ]
 
 IMAGE_SUFFIXES: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
@@ -69,6 +72,13 @@ VIDEO_SUFFIXES: tuple[str, ...] = (
 """File name endings (lower case) taken as videos; others are tried as image, then video."""
 
 _TRUTH_NAME = "truth.json"
+
+_LABEL_LEVELS = 16  # a mask or label image has at most this many values (segment)
+
+MIN_CONTRAST = 0.1
+"""Least difference of the mean grey levels of hand and background, over full scale, for
+an Otsu split to be a hand (:func:`segment`): sensor noise on a dark frame splits at a
+few levels, a hand lit as the thesis filmed it (bright on black) at most of the range."""
 
 
 @dataclass(frozen=True)
@@ -235,12 +245,18 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
     ``image``: (H, W) or (H, W, 3|4) of any numeric dtype (an alpha channel is ignored).
     Returns (H, W) bool.
 
-    * ``as_mask``: every nonzero pixel (in any colour channel) is hand.
+    * ``as_mask``: a mask or label image (at most 16 distinct values: ``0/1``, ``0/255``,
+      part labels): the nonzero pixels are hand; with more values (a mask stored with
+      lossy compression, whose edges and background take many levels near 0 and full
+      scale) the pixels above half of full scale (255 for uint8, 1.0 for floats); in any
+      colour channel.
     * binary image (exactly two distinct grey levels): the brighter level is hand.
     * uniform image (one grey level, where Otsu's threshold is undefined): all hand when
-      the level is above half of full scale (255 for uint8, 1.0 for floats), else none.
+      the level is above half of full scale, else none.
     * otherwise: grey levels (ITU-R 709 luma for colour) thresholded with Otsu's method
-      (``skimage.filters.threshold_otsu``), pixels above the threshold are hand.
+      (``skimage.filters.threshold_otsu``), pixels above the threshold are hand, unless
+      the two classes' mean levels differ by less than :data:`MIN_CONTRAST` of full
+      scale: then the image is background only (sensor noise on a dark frame), no hand.
     """
     arr = _normalise_channels(np.asarray(image))
     if arr.dtype == np.bool_:
@@ -248,7 +264,10 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
     if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
         raise ValueError(f"unsupported image dtype {arr.dtype}")
     if as_mask:
-        nz = arr != 0
+        if len(np.unique(arr)) <= _LABEL_LEVELS:
+            nz = arr != 0
+        else:
+            nz = arr > 0.5 * _full_scale(arr.dtype)
         return np.any(nz, axis=2) if nz.ndim == 3 else nz
     if arr.ndim == 3:
         rgb = arr.astype(np.float64)
@@ -270,7 +289,10 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
         return is_hi
     from skimage.filters import threshold_otsu
 
-    return grey > threshold_otsu(grey)
+    hand = grey > threshold_otsu(grey)
+    if grey[hand].mean() - grey[~hand].mean() < MIN_CONTRAST * _full_scale(arr.dtype):
+        return np.zeros(grey.shape, dtype=bool)
+    return hand
 
 
 def list_inputs(path: str | os.PathLike[str]) -> tuple[str, list[Path] | Path]:
@@ -399,6 +421,28 @@ def _frame_from_array(index: int, name: str, raw: NDArray, as_mask: bool) -> Fra
     return Frame(index, name, image, mask, None)
 
 
+def _check_sizes(folder: str, paths: list[Path]) -> None:
+    """InputError naming the first image whose size differs from the first one's (from
+    the files' headers; files pillow cannot open are left to be unreadable frames)."""
+    from PIL import Image
+
+    first: tuple[Path, tuple[int, int]] | None = None
+    for p in paths:
+        try:
+            with Image.open(p) as im:
+                size = im.size
+        except Exception:
+            continue
+        if first is None:
+            first = (p, size)
+        elif size != first[1]:
+            (w, h), (w0, h0) = size, first[1]
+            raise InputError(
+                f"{p}: {w}x{h} px, unlike the {w0}x{h0} of the frames before it (from "
+                f"{first[0].name}); every frame of {folder} must have one size"
+            )
+
+
 def _folder_frames(paths: list[Path], as_mask: bool) -> Iterator[Frame]:
     for index, p in enumerate(paths):
         raw, reason = _read_image_file(p)
@@ -475,6 +519,7 @@ def read_frames(
     if kind == "folder":
         assert isinstance(src, list)
         paths = src if select is None else src[select.start : select.stop]
+        _check_sizes(os.fspath(path), paths)
         frames = _folder_frames(paths, as_mask)
         total: int | None = len(paths)
     else:

@@ -885,8 +885,10 @@ def write_lift(
     """Write the result into the folder ``out``; returns the file names written.
 
     * ``lift.json``: everything (:func:`result_json`);
-    * ``lengths.csv``: ``chain,bone,from,to,lower,upper`` (px);
-    * ``angles.csv``: ``frame,chain,angle,joint,lower,upper`` (rad);
+    * ``lengths.csv``: ``chain,bone,from,to,lower_px,upper_px``;
+    * ``angles.csv``: ``frame,chain,observed,angle,joint,lower_rad,upper_rad``
+      (``observed`` 0 where the frame was not observed or an outlier: the bounds then
+      come from the lengths, the rules and ``--angle-change`` alone);
     * ``hypotheses.csv``: ``frame,chain,observed,count,patterns`` (space-separated);
     * ``lengths.png`` (the length bounds given the frames so far) and ``angles.png``.
 
@@ -901,14 +903,24 @@ def write_lift(
         for c in result.chains
         for i, (lo, hi) in enumerate(c.lengths)
     ]
-    _write_csv(out / "lengths.csv", ["chain", "bone", "from", "to", "lower", "upper"], rows)
+    header = ["chain", "bone", "from", "to", "lower_px", "upper_px"]
+    _write_csv(out / "lengths.csv", header, rows)
     rows = [
-        [int(f), c.name, f"theta{i + 2}", c.joints[i + 1], _num(lo), _num(hi)]
+        [
+            int(f),
+            c.name,
+            int(c.observed[t] and not c.outliers[t]),
+            f"theta{i + 2}",
+            c.joints[i + 1],
+            _num(lo),
+            _num(hi),
+        ]
         for c in result.chains
         for t, f in enumerate(c.frames)
         for i, (lo, hi) in enumerate(c.angles[t])
     ]
-    _write_csv(out / "angles.csv", ["frame", "chain", "angle", "joint", "lower", "upper"], rows)
+    header = ["frame", "chain", "observed", "angle", "joint", "lower_rad", "upper_rad"]
+    _write_csv(out / "angles.csv", header, rows)
     rows = [
         [int(f), c.name, int(c.observed[t] and not c.outliers[t]), len(h), " ".join(h)]
         for c in result.chains

@@ -498,6 +498,8 @@ def run_pipeline(
     t2 = time.perf_counter()
     tpath = truth_path(input_path)
     truth = select_truth(load_truth(tpath), select) if tpath is not None else None
+    if stage1.metrics is None:
+        truth = None  # stage 1 did not compare it (another image size)
 
     written = [f"stage1/{name}" for name in stage1.written]
     write_json(out / "refined.json", _refined_json(ref, truth))

@@ -188,10 +188,12 @@ class Features:
         skeleton point off the arm branch).
     arm_direction : (2,) ndarray of float64 or None
         Unit vector from the wrist toward the arm's border end.
-    skeleton : (H, W) ndarray of bool
-        The pruned skeleton.
-    mask : (H, W) ndarray of bool
-        The cleaned silhouette actually used (see :func:`clean_mask`).
+    skeleton_bits, mask_bits : ndarray of uint8
+        The pruned skeleton and the cleaned silhouette actually used (see
+        :func:`clean_mask`), bit-packed (a tracker keeps every frame's features: a
+        720p frame's two masks take 1.8 MB unpacked); read them as :attr:`skeleton`
+        and :attr:`mask`.
+    image_shape : (H, W)
     blobs : int
         Number of 8-connected components in the input mask.
     notes : tuple of str
@@ -203,10 +205,27 @@ class Features:
     wrist_from_fallback: bool
     arm: Protrusion | None
     arm_direction: NDArray[np.float64] | None
-    skeleton: NDArray[np.bool_]
-    mask: NDArray[np.bool_]
+    skeleton_bits: NDArray[np.uint8]
+    mask_bits: NDArray[np.uint8]
+    image_shape: tuple[int, int]
     blobs: int
     notes: tuple[str, ...]
+
+    @property
+    def skeleton(self) -> NDArray[np.bool_]:
+        """(H, W) bool: the pruned skeleton."""
+        return _unpack(self.skeleton_bits, self.image_shape)
+
+    @property
+    def mask(self) -> NDArray[np.bool_]:
+        """(H, W) bool: the cleaned silhouette actually used."""
+        return _unpack(self.mask_bits, self.image_shape)
+
+
+def _unpack(bits: NDArray[np.uint8], shape: tuple[int, int]) -> NDArray[np.bool_]:
+    out = np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
+    out.flags.writeable = False
+    return out
 
 
 FILLS_FRAME = "the silhouette fills the frame"
@@ -853,8 +872,9 @@ def extract_features(
         wrist_from_fallback=fallback,
         arm=arm,
         arm_direction=arm_direction,
-        skeleton=_frozen(full_skel),
-        mask=_frozen(hand),
+        skeleton_bits=_frozen(np.packbits(full_skel)),
+        mask_bits=_frozen(np.packbits(hand)),
+        image_shape=(int(shape[0]), int(shape[1])),
         blobs=blobs,
         notes=tuple(notes),
     )

@@ -121,10 +121,11 @@ class TrackReport:
     ``truth.json``) and a short summary (``frames``, ``statuses`` counts,
     ``seconds_per_frame`` (both passes' with ``two_way``), ``candidates_per_frame``,
     ``hypotheses_per_frame``, ``input``, ``beam``, ``side``, ``truth``, ``two_way``,
-    ``truth_note``: :func:`truth_mismatch`, None when the truth has the input's frames;
-    ``untracked``: :func:`untracked_reason`, None once a frame is tracked), and
-    the track itself with the frames' read
-    information (for stage 2, :mod:`artipose.pipeline`)."""
+    ``truth_note``: :func:`truth_size_mismatch` or :func:`truth_mismatch`, None when the
+    truth has the input's image size and frames; ``untracked``: :func:`untracked_reason`,
+    None once a frame is tracked; ``unreadable``: the first unreadable frames, ``NAME
+    (why)``), and the track itself with the frames' read information (for stage 2,
+    :mod:`artipose.pipeline`)."""
 
     out_dir: Path
     frames: int
@@ -772,6 +773,13 @@ def run_track(
     if not info:
         where = "" if select is None else f" from frame {select.start}"
         raise InputError(f"{os.fspath(input_path)}: no frames{where}")
+    truth_note = None
+    if truth is not None:
+        truth_note = truth_size_mismatch(truth, size, tpath)
+        if truth_note is not None:
+            truth = None  # another image size: its points are not this input's
+        else:
+            truth_note = truth_mismatch(truth, len(info), tpath)
     track = tracker.result()
     if two_way:
         from .twoway import two_way_track
@@ -857,8 +865,9 @@ def run_track(
         "hypotheses_per_frame": float(np.mean([len(fr.hypotheses) for fr in track.frames])),
         "truth": None if tpath is None else os.fspath(tpath),
         "first_frame": first,
-        "truth_note": None if truth is None else truth_mismatch(truth, len(track.frames), tpath),
+        "truth_note": truth_note,
         "untracked": untracked_reason(track, as_mask),
+        "unreadable": [f"{i.name} ({i.error})" for i in info if i.error][:3],
     }
     return TrackReport(out, len(track.frames), tuple(written), metrics, summary, track, tuple(info))
 
@@ -881,6 +890,21 @@ def truth_mismatch(truth: dict[str, Any], frames: int, path: os.PathLike[str] | 
     return (
         f"{os.fspath(path)} has {n} frames and the input {frames}: only the first "
         f"{min(n, frames)} are compared (is it this sequence's truth?)"
+    )
+
+
+def truth_size_mismatch(
+    truth: dict[str, Any], size: tuple[int, int] | None, path: os.PathLike[str] | str
+) -> str | None:
+    """Why the ground truth at ``path`` cannot be compared with an input of frames of
+    ``size`` ``(width, height)`` px: its ``image_size`` differs (a rescaled video, say),
+    so its image points are not the input's. None when they agree or are not known."""
+    want = truth.get("image_size")
+    if size is None or want is None or tuple(int(v) for v in want) == tuple(size):
+        return None
+    return (
+        f"{os.fspath(path)} is for {int(want[0])}x{int(want[1])} images and the input's are "
+        f"{size[0]}x{size[1]}: not compared, no metrics"
     )
 
 
