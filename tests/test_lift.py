@@ -553,6 +553,38 @@ def test_lift_person_and_angle_change_on_the_command_line(tmp_path, capsys):
     assert "outlier" not in out
 
 
+def test_max_length_per_chain(tmp_path, capsys):
+    """--max-length CHAIN=PX bounds one chain's bones, the plain value the others; the
+    limbs' upper bounds come down to it and still hold the truth."""
+    T, bound = 8, 1.0
+    rng = np.random.default_rng(6)
+    kp3, limbs = body_sequence(T, 6)
+    pts = kp3[..., :2] + rng.uniform(-0.999 * bound, 0.999 * bound, (T, 17, 2))
+    images = [{"id": t} for t in range(T)]
+    anns = [
+        {"image_id": t, "keypoints": [v for u, w in pts[t] for v in (float(u), float(w), 2)]}
+        for t in range(T)
+    ]
+    path = tmp_path / "coco.json"
+    path.write_text(json.dumps({"images": images, "annotations": anns}))
+    args = ["lift", str(path), "--skeleton", "body", "--noise", "1", "--quiet"]
+    limits = ["--max-length", "left_arm=70", "--max-length", "300"]
+    assert main([*args, *limits, "--out", str(tmp_path / "o")]) == 0, capsys.readouterr().err
+    result = json.loads((tmp_path / "o" / "lift.json").read_text())
+    assert result["config"]["chain_max_length"] == {"left_arm": 70.0}
+    sk = SKELETONS["body"]
+    for c in result["chains"]:
+        chain = next(ch for ch in sk.chains if ch.name == c["name"])
+        true_len = np.linalg.norm(np.diff(kp3[0, list(sk.indices("coco", chain))], axis=0), axis=-1)
+        limit = 70.0 if c["name"] == "left_arm" else 300.0
+        for bone, r in zip(c["bones"], true_len, strict=True):
+            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6 <= limit + 1e-6
+    bad = ["--max-length", "left_elbow=70"]
+    assert main([*args, *bad, "--out", str(tmp_path / "x")]) == 2
+    assert "no chain 'left_elbow' in the body skeleton (its chains: " in one_line_error(capsys)
+    assert not (tmp_path / "x").exists()
+
+
 def test_lift_says_when_many_frames_are_outliers(tmp_path, capsys):
     """Points off by up to 6 px lifted with --noise 0.5: the summary names the outliers
     and what they say about the noise bound."""

@@ -658,6 +658,14 @@ def _finite_float(text: str) -> float:
     return _number(text, positive=False)
 
 
+def _max_length(text: str) -> tuple[str | None, float]:
+    """``PX`` or ``CHAIN=PX`` of ``--max-length``."""
+    name, sep, value = text.rpartition("=")
+    if sep and not name.strip():
+        raise argparse.ArgumentTypeError(f"expected PX or CHAIN=PX, got {text!r}")
+    return (name.strip() or None), _positive_float(value)
+
+
 def _lift(args: argparse.Namespace) -> int:
     from .keypoints import read_keypoints
     from .lift import LiftConfig, lift, write_lift
@@ -668,6 +676,13 @@ def _lift(args: argparse.Namespace) -> int:
         skeleton = get_skeleton(args.skeleton)
     except ValueError as err:
         raise CLIError(str(err)) from None
+    names = [c.name for c in skeleton.chains]
+    for name, _ in args.max_length:
+        if name is not None and name not in names:
+            raise CLIError(
+                f"--max-length {name}=...: no chain {name!r} in the {skeleton.name} "
+                f"skeleton (its chains: {', '.join(names)})"
+            )
     rules = load_constraints(skeleton, args.constraints)  # the constraints first, then the data
     part = "body" if skeleton.name == "body" else f"{args.hand}_hand"
     keypoints = read_keypoints(
@@ -684,7 +699,8 @@ def _lift(args: argparse.Namespace) -> int:
     out = _check_out(args.out)
     config = LiftConfig(
         observation_bound=args.noise,
-        max_length=args.max_length,
+        max_length=next((v for n, v in reversed(args.max_length) if n is None), None),
+        chain_max_length=tuple((n, v) for n, v in args.max_length if n is not None),
         angle_change=args.angle_change,
         max_boxes=args.max_boxes,
     )
@@ -970,11 +986,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     lift.add_argument(
         "--max-length",
-        type=_positive_float,
-        default=None,
-        metavar="PX",
+        type=_max_length,
+        action="append",
+        default=[],
+        metavar="[CHAIN=]PX",
         help="upper bound of every bone, px (default: the diagonal of the keypoints' "
-        "bounding box over the sequence)",
+        "bounding box over the sequence); CHAIN=PX for the bones of one chain (e.g. "
+        "left_arm=90), repeatable",
     )
     lift.add_argument(
         "--angle-change",

@@ -102,6 +102,9 @@ class LiftConfig:
         Upper bound on every bone, px; None: the diagonal of the bounding box of all
         observed keypoints over the sequence (an assumption: no bone is longer than the
         whole object ever looks).
+    chain_max_length : tuple of (chain name, px)
+        Upper bounds on the bones of single chains, in place of ``max_length`` there
+        (a limb's bones are far shorter than the torso's sides).
     relative_width : float
         Boxes are bisected until each side is at most this fraction of its lower end ...
     min_width : float or None
@@ -118,6 +121,7 @@ class LiftConfig:
 
     observation_bound: float = 3.0
     max_length: float | None = None
+    chain_max_length: tuple[tuple[str, float], ...] = ()
     relative_width: float = 0.03
     min_width: float | None = None
     max_boxes: int = 2000
@@ -131,6 +135,9 @@ class LiftConfig:
             math.isfinite(self.max_length) and self.max_length > 0
         ):
             raise ValueError(f"max_length must be > 0, got {self.max_length!r}")
+        for name, value in self.chain_max_length:
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"the max length of {name} must be > 0, got {value!r}")
         if not 0 < self.relative_width < 1:
             raise ValueError(f"relative_width must be in (0, 1), got {self.relative_width!r}")
         if self.min_width is not None and not (
@@ -749,6 +756,13 @@ def lift(
     if not np.isfinite(keypoints.points).all(axis=-1).any():
         raise ValueError("no keypoint is observed in any frame (all missing or NaN)")
     limit = config.max_length if config.max_length is not None else _extent(keypoints.points)
+    per_chain = dict(config.chain_max_length)
+    unknown = [n for n in per_chain if n not in {c.name for c in sk.chains}]
+    if unknown:
+        raise ValueError(
+            f"no chain {unknown[0]!r} in the {sk.name} skeleton (its chains: "
+            f"{', '.join(c.name for c in sk.chains)})"
+        )
     chains = []
     span = int(keypoints.frames[-1] - keypoints.frames[0] + 1)
     # one bar over every chain's frames: nested bars move the cursor
@@ -764,7 +778,7 @@ def lift(
                     config=config,
                     joints=chain.joints,
                     name=chain.name,
-                    max_length=limit,
+                    max_length=per_chain.get(chain.name, limit),
                     on_frame=bar.update,
                 )
             )
@@ -858,6 +872,7 @@ def result_json(result: LiftResult) -> dict:
             "observation_bound": cfg.observation_bound,
             "max_length": result.max_length,
             "max_length_from": "given" if cfg.max_length is not None else "bounding box",
+            "chain_max_length": dict(cfg.chain_max_length),
             "relative_width": cfg.relative_width,
             "max_boxes": cfg.max_boxes,
             "angle_change": cfg.angle_change,
