@@ -165,6 +165,8 @@ class ChainLift:
         Every frame number from the first to the last.
     observed : (T,) bool array
         Whether the frame observed at least one bone of the chain.
+    bones_observed : (T, n) bool array
+        Whether the frame observed each bone (both its end points).
     outliers : (T,) bool array
         Observed frames that no lengths were consistent with (skipped; reported like
         frames without observations).
@@ -188,6 +190,7 @@ class ChainLift:
     joints: tuple[str, ...]
     frames: NDArray[np.int64]
     observed: NDArray[np.bool_]
+    bones_observed: NDArray[np.bool_]
     outliers: NDArray[np.bool_]
     lengths: NDArray[np.float64]
     running: NDArray[np.float64]
@@ -589,7 +592,8 @@ def lift_chain(
         raise ValueError(f"{name}: the length rules leave no lengths below max_length")
     lo, hi = lo[None, :], hi[None, :]
     running = np.full((T, n, 2), np.nan)
-    observed = np.any(bones.observed, axis=1)
+    seen_bones = bones.observed.copy()
+    observed = np.any(seen_bones, axis=1)
     outliers = np.zeros(T, dtype=bool)
     seen: list[int] = []
     for t in tqdm(range(T), disable=not progress, desc=name, unit="frame", leave=False):
@@ -631,6 +635,7 @@ def lift_chain(
         joints=tuple(joints) if joints is not None else tuple(f"j{k}" for k in range(n + 1)),
         frames=full,
         observed=observed,
+        bones_observed=seen_bones,
         outliers=outliers,
         lengths=np.stack([lo.min(axis=0), hi.max(axis=0)], axis=-1),
         running=running,
@@ -832,6 +837,7 @@ def result_json(result: LiftResult) -> dict:
                 {
                     "frame": int(f),
                     "observed": bool(c.observed[t]),
+                    "bones_observed": [bool(v) for v in c.bones_observed[t]],
                     "outlier": bool(c.outliers[t]),
                     "angles": dict(zip(_angle_names(c), _pairs_of(c.angles[t]), strict=True)),
                     "depth": dict(zip(_bone_names(c), _pairs_of(c.depth[t]), strict=True)),
@@ -952,12 +958,13 @@ def _figures(result: LiftResult, out: Path) -> list[str]:
     from . import viz
 
     frames = result.frames
-    names, lo, hi = [], [], []
+    names, lo, hi, hidden = [], [], [], []
     for c in result.chains:
         for i in range(c.links):
             names.append(f"{c.name} r{i + 1} [px]")
             lo.append(c.running[:, i, 0])
             hi.append(c.running[:, i, 1])
+            hidden.append(~c.bones_observed[:, i] | c.outliers)
     viz.plot_ranges(
         out / "lengths.png",
         frames,
@@ -965,14 +972,18 @@ def _figures(result: LiftResult, out: Path) -> list[str]:
         np.stack(lo, axis=1),
         np.stack(hi, axis=1),
         title=f"bone lengths given the frames so far: {Path(result.source).name}",
+        unobserved=np.stack(hidden, axis=1),
+        log_y=True,  # the upper bounds are often the assumed max length, far above
+        lower_line=True,
     )
     written = ["lengths.png"]
-    names, lo, hi = [], [], []
+    names, lo, hi, hidden = [], [], [], []
     for c in result.chains:
         for i in range(c.links - 1):
             names.append(f"{c.name} theta{i + 2} [rad]")
             lo.append(c.angles[:, i, 0])
             hi.append(c.angles[:, i, 1])
+            hidden.append(~(c.bones_observed[:, i] & c.bones_observed[:, i + 1]) | c.outliers)
     if names:
         viz.plot_ranges(
             out / "angles.png",
@@ -981,6 +992,7 @@ def _figures(result: LiftResult, out: Path) -> list[str]:
             np.stack(lo, axis=1),
             np.stack(hi, axis=1),
             title=f"joint angles: {Path(result.source).name}",
+            unobserved=np.stack(hidden, axis=1),
         )
         written.append("angles.png")
     return written

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import matplotlib
 
@@ -43,19 +44,42 @@ def plot_ranges(
     *,
     per_region: Sequence[Sequence[tuple[NDArray, NDArray]]] | None = None,
     title: str = "",
+    unobserved: NDArray | None = None,
+    log_y: bool = False,
+    lower_line: bool = False,
 ) -> None:
     """Bounds over time of the named quantities (like thesis fig. 5.12-5.17).
 
     ``lower``/``upper`` (T, len(names)): the union of the regions; ``truth``
-    (T, len(names)) drawn as a line; ``per_region[t]`` the (lower, upper) of
-    each region when there are several, drawn as thin segments.
+    (T, len(names)) drawn as a line; ``per_region[t]`` the (lower, upper) of each region
+    when there are several, drawn as thin segments;
+    ``unobserved`` (T, len(names)) bool: frames without an observation of the quantity,
+    shaded grey; ``log_y``: a logarithmic value axis (bounds far apart, such as lengths
+    whose upper bound is only an assumed maximum); ``lower_line``: the lower bound also
+    drawn as a line (where it is what the data taught).
     """
     k = len(names)
     cols = 2 if k > 1 else 1
     rows = int(np.ceil(k / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 2.6 * rows), squeeze=False)
+    frames = np.asarray(frames)
     for j, name in enumerate(names):
         ax = axes[j % rows, j // rows] if cols > 1 else axes[j, 0]
+        if unobserved is not None and np.any(unobserved[:, j]):
+            hidden = np.concatenate([[False], np.asarray(unobserved[:, j], bool), [False]])
+            starts = np.flatnonzero(hidden[1:] & ~hidden[:-1])
+            ends = np.flatnonzero(~hidden[1:] & hidden[:-1])
+            for n, (a, b) in enumerate(zip(starts, ends, strict=True)):
+                ax.axvspan(
+                    frames[a] - 0.5,
+                    frames[b - 1] + 0.5,
+                    color="0.5",
+                    alpha=0.18,
+                    lw=0,
+                    label="not observed" if n == 0 else None,
+                )
+        if lower_line:
+            ax.step(frames, lower[:, j], where="mid", color="tab:blue", lw=0.9)
         ax.fill_between(
             frames,
             lower[:, j],
@@ -74,12 +98,23 @@ def plot_ranges(
         if truth is not None:
             ax.plot(frames, truth[:, j], color="k", lw=1.0, label="truth")
         ax.set_ylabel(_label(name))
+        if log_y and np.all(np.asarray(lower[:, j])[np.isfinite(lower[:, j])] > 0):
+            from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+
+            ax.set_yscale("log")
+            ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+            ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("frame")
     for j in range(k, rows * cols):
         axes[j % rows, j // rows].set_visible(False)
-    axes[0, 0].legend(loc="best", fontsize=8)
+    handles: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    fig.legend(handles.values(), handles.keys(), loc="upper right", fontsize=8)
     _tight_with_title(fig, title)
     _save(fig, path)
 
