@@ -123,6 +123,18 @@ def test_run_library_call_matches_the_command(sequence, result, tmp_path):
     assert rep.metrics["refined"]["mean_joint_angle_error_deg"] == pytest.approx(
         m["refined"]["mean_joint_angle_error_deg"]
     )
+    # the bound widths of the summary, against the regions themselves: a length bound
+    # only narrows, and no flexion bound is wider than the constraints allow
+    s, ref = rep.summary, rep.refinement
+    assert 0 < s["length_width_px"] <= s["initial_length_width_px"] + 1e-9
+    assert 0 < s["angle_width_deg"] <= s["joint_range_deg"] + 1e-9
+    final = ref.final_lengths()
+    assert s["length_width_px"] == pytest.approx(np.mean(final[..., 1] - final[..., 0]))
+    widths = np.concatenate(
+        [np.ravel(np.diff(np.stack(ft.bounds(), -1)[:, :3], axis=-1)) for ft in ref.fingers]
+    )
+    widths = widths[np.isfinite(widths)]
+    assert s["angle_width_deg"] == pytest.approx(np.degrees(widths.mean()))
 
 
 def test_missing_input_is_one_line_error(tmp_path):

@@ -615,6 +615,12 @@ def _run(args: argparse.Namespace) -> int:
     )
     if s.get("truth_note"):
         print(f"  note: {s['truth_note']}")
+    if s.get("angle_width_deg") is not None:
+        print(
+            f"  stage 2  length bounds {s['length_width_px']:.3g} px wide on average (from "
+            f"{s['initial_length_width_px']:.3g} px), flexion bounds "
+            f"{s['angle_width_deg']:.3g}° (the constraints allow {s['joint_range_deg']:.3g}°)"
+        )
     m = report.metrics
     if m is not None:
         for key in ("rough", "refined"):

@@ -54,7 +54,13 @@ from .handrefine import (
 )
 from .rough import Track, TrackConfig
 
-__all__ = ["PipelineReport", "default_sequence", "run_pipeline", "evaluate_refinement"]
+__all__ = [
+    "PipelineReport",
+    "default_sequence",
+    "run_pipeline",
+    "evaluate_refinement",
+    "bound_widths",
+]
 
 PHALANX_NAMES = (
     ("metacarpal", "proximal", "distal"),
@@ -531,8 +537,40 @@ def run_pipeline(
         "stage2_seconds_per_frame": (t2 - t1) / n,
         "statuses": stage1.summary.get("statuses", {}),
         "truth_note": stage1.summary.get("truth_note"),
+        **bound_widths(ref),
     }
     return PipelineReport(out, tuple(written), metrics, summary, ref)
+
+
+def bound_widths(ref: HandRefinement) -> dict[str, float | None]:
+    """How much stage 2 narrowed its bounds, with no truth needed: ``length_width_px``
+    and ``initial_length_width_px`` (the mean over the 15 phalanges at the last frame
+    and at the start), ``angle_width_deg`` (the mean width of the flexion bounds over
+    the frames that have them) and ``joint_range_deg`` (the mean width that the
+    constraints alone allow those flexions: the widest any bound can be); None where
+    there is nothing to average."""
+    from .intervals import propagate
+
+    final, start = ref.final_lengths(), ref.initial_lengths
+    widths, ranges = [], []
+    for f, ft in enumerate(ref.fingers):
+        lo, hi = ft.bounds()
+        ok = np.isfinite(lo[:, 0])
+        widths.append((hi[ok, :3] - lo[ok, :3]).ravel())
+        lay, problem = ft.problem.layout, ft.problem
+        box_lo, box_hi = np.full(lay.size, -1e9), np.full(lay.size, 1e9)
+        box_lo[lay.theta], box_hi[lay.theta] = -np.pi, np.pi
+        box_lo[lay.r], box_hi[lay.r] = start[f, :, 0], start[f, :, 1]
+        box = propagate(box_lo, box_hi, problem.phi, problem.b)
+        rng = (box.upper - box.lower)[lay.theta]
+        ranges.append(np.tile(rng, int(ok.sum())))
+    w, r = np.concatenate(widths), np.concatenate(ranges)
+    return {
+        "length_width_px": float(np.mean(final[..., 1] - final[..., 0])),
+        "initial_length_width_px": float(np.mean(start[..., 1] - start[..., 0])),
+        "angle_width_deg": float(np.degrees(w.mean())) if w.size else None,
+        "joint_range_deg": float(np.degrees(r.mean())) if r.size else None,
+    }
 
 
 def _load_rules(path: str | os.PathLike[str] | None) -> dict[str, list[str]]:
