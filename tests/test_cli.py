@@ -168,6 +168,44 @@ def test_refine_gaps_and_criterion(tmp_path, capsys):
     assert est["config"]["kernel"] == ("numba" if kernels.AVAILABLE else "numpy")
 
 
+def test_refine_names_the_frames_it_rejected(short, tmp_path, capsys):
+    """Observations that no region is consistent with (here: a joint moved far out of
+    reach in two frames) are left out (rule 3) and named in summary.json and the
+    summary; when every observed frame is rejected the run is refused."""
+    model, obs = short
+    rows = obs.read_text().splitlines()
+    moved = []
+    for row in rows:
+        cells = row.split(",")
+        if cells[0] in ("7", "19") and cells[1] == "3":
+            cells[2] = "900"  # the end of the chain 900 px out: longer than any lengths
+        moved.append(",".join(cells))
+    bad = tmp_path / "moved.csv"
+    bad.write_text("\n".join(moved) + "\n")
+    out = tmp_path / "out"
+    assert refine(model, bad, out, "--method", "ellipsoid") == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rejected_frames"] == [7, 19]
+    assert summary["observed_frames"] == FRAMES
+    assert "note: 2 of 30 observed frames were rejected as outliers" in printed
+    assert "frames 7, 19;" in printed
+    true = truth(FRAMES - 1)
+    for s in ("r1", "r2", "r3"):  # the other frames still hold the truth
+        lo, hi = summary["final_bounds"][s]
+        assert lo <= true[s] <= hi
+    clean = tmp_path / "clean"
+    assert refine(model, obs, clean, "--method", "ellipsoid", "--quiet") == 0
+    assert json.loads((clean / "summary.json").read_text())["rejected_frames"] == []
+    far = [row.rsplit(",", 1)[0] + ",900" if row[:1].isdigit() else row for row in rows]
+    hopeless = tmp_path / "far.csv"
+    hopeless.write_text("\n".join(far) + "\n")
+    assert refine(model, hopeless, tmp_path / "x", "--method", "ellipsoid", "--quiet") == 2
+    line = one_line_error(capsys)
+    assert "far.csv: no frame is consistent with the model" in line
+    assert not (tmp_path / "x").exists()
+
+
 def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path, capsys):
     """--chain-cut: the final length bounds still hold the truth, the setting is in
     estimate.json, and it is refused with the EKF."""
@@ -305,6 +343,19 @@ def test_empty_initial_region(tmp_path, capsys):
         tmp_path / "out",
         [str(model), "empty initial region"],
     )
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "text"),
+    [
+        ("theta1 = [0.31, 0.52]", "theta1 = [18, 30]", 'degrees? write ["18*deg", "30*deg"]'),
+        ("angle_change = 0.10", "angle_change = 5", 'degrees? write "5*deg"'),
+    ],
+)
+def test_angles_that_look_like_degrees_are_refused(tmp_path, capsys, old, new, text):
+    """An angle beyond 2 pi, or a change of half a turn a frame, is a unit slip."""
+    model = bad_model(tmp_path, old, new)
+    check_refused(capsys, (model, CHAIN3 / "observations.csv"), tmp_path / "out", [text])
 
 
 def test_model_checked_before_observations(tmp_path, capsys):

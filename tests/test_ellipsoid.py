@@ -383,7 +383,7 @@ def test_very_thin_slab_contains_the_section(seed, clip):
         # the half-width is floored at 1e-6 sqrt(G): the result is a thin, full-rank ellipsoid
         # centred within that floor of the hyperplane m^T x = rho
         assert abs(m @ res.center - rho) <= 2e-6 * sg
-        # (the min-trace member is about sqrt(c) wide along m, SPEC §7.1)
+        # (the min-trace member is about sqrt(c) wide along m, C1 in docs/architecture.md)
         assert math.sqrt(m @ res.shape @ m) <= 0.05 * sg
         pts = section_points(rng, center, P, m, rho, 2000)
         maha, _ = mahalanobis2(center, P, pts)
@@ -526,7 +526,8 @@ def test_predict_outer_zero_map_gives_noise_ellipsoid():
 
 @pytest.mark.parametrize("seed", range(20))
 def test_thesis_prediction_p_plus_r2_identity_is_not_outer(seed):
-    """SPEC §7.2: E(P) ⊕ ball(r) is not inside E(P + r² I) — find a sampled point outside."""
+    """C2 (docs/architecture.md): E(P) ⊕ ball(r) is not inside E(P + r² I):
+    a sampled point outside."""
     rng = np.random.default_rng(1000 + seed)
     n = 2 + seed % 5
     center, P = rng.normal(size=n), random_spd(rng, n)
@@ -541,7 +542,7 @@ def test_thesis_prediction_p_plus_r2_identity_is_not_outer(seed):
 
 
 def test_thesis_prediction_with_delta_u_r_also_fails_somewhere():
-    # Δu = r (SPEC: 1994 of 2000 fail); at least one of these random cases must fail
+    # Δu = r (1994 of 2000 random cases fail); at least one of these random cases must fail
     rng = np.random.default_rng(2024)
     failures = 0
     for _ in range(20):

@@ -135,6 +135,11 @@ def test_run_library_call_matches_the_command(sequence, result, tmp_path):
     )
     widths = widths[np.isfinite(widths)]
     assert s["angle_width_deg"] == pytest.approx(np.degrees(widths.mean()))
+    assert 0 <= s["rejected_finger_frames"] <= s["observed_finger_frames"]
+    assert s["rejected_finger_frames"] == sum(int(ft.rejected.sum()) for ft in ref.fingers)
+    for ft in ref.fingers:  # only an observed finger-frame can be rejected
+        seen = np.array([o is not None for o in ft.observations])
+        assert not (ft.rejected & ~seen).any()
 
 
 def test_missing_input_is_one_line_error(tmp_path):

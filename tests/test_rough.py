@@ -2,7 +2,7 @@
 independent ground truth.
 
 Every expected value here is computed in the test from the definition in the thesis
-(SPEC sec. 2: eq. 2.3, 2.5-2.13), never copied from the code under test: pixel counts by
+(thesis ch. 2: eq. 2.3, 2.5-2.13), never copied from the code under test: pixel counts by
 array shifts, likelihoods with scipy / mpmath, area rates by exact polygon clipping,
 ancestry by construction.
 """

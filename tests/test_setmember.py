@@ -738,3 +738,28 @@ def test_envelopes_follow_the_neighbour_rule(seed, a, npts, keep):
         ref = _envelope_reference(row, gi)
         assert (l1, h1) == pytest.approx(ref, rel=1e-12, abs=1e-12)
         assert sm._envelope(row, samples, sel) == pytest.approx(ref, rel=1e-12, abs=1e-12)
+
+
+def test_bad_problem_and_inputs_are_named():
+    """A negative bound, constraints of the wrong width, points of the wrong shape and a
+    truth of the wrong width are ValueErrors saying what is wanted."""
+    model = ChainModel(3, "2d", "fixed")
+    n = model.layout(False).size
+    phi, b = np.zeros((1, n)), np.zeros(1)
+    with pytest.raises(ValueError, match="observation_bound must be > 0"):
+        ChainProblem(model, phi, b, -1.0, 0.1)
+    with pytest.raises(ValueError, match="angle_change must be >= 0"):
+        ChainProblem(model, phi, b, 1.0, -0.1)
+    with pytest.raises(ValueError, match=rf"phi must be \(K, {n}\)"):
+        ChainProblem(model, np.zeros((1, n + 1)), b, 1.0, 0.1)
+    problem = ChainProblem(model, phi, b, 3.0, 0.1)
+    lo = np.r_[0.3, 0.4, 0.5, 60.0, 50.0, 40.0]
+    hi = lo + np.r_[0.2, 0.2, 0.2, 20.0, 20.0, 20.0]
+    with pytest.raises(ValueError, match=r"points must be \(T, 4, 1\) for a 3-link 2d chain"):
+        run_setmember(problem, lo, hi, np.zeros((5, 2, 1)))
+    pts = np.full((3, 4, 1), np.nan)
+    track = run_setmember(problem, lo, hi, pts)
+    with pytest.raises(ValueError, match=r"truth must be \(T, n\) = \(3, 6\)"):
+        track.contains(np.zeros((3, 4)))
+    assert track.contains(np.tile(0.5 * (lo + hi), (3, 1))).all()
+    assert track.rejected_frames.size == 0

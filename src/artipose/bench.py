@@ -1,7 +1,7 @@
 """Frames per second of the stage-2 estimators on one CPU core: ``python -m artipose.bench``.
 
 Workloads (the thesis' 2-D three-link object, root fixed, 1-D observation of every joint
-and the tip; SPEC §6):
+and the tip; the thesis' table 5.1):
 
 * ``ellipsoid-one-region``: guided ellipsoids (table 5.1, ±3 px bounded noise, sampling
   compensation of sec. 5.2 on) on a motion whose links never come near the pose parallel to

@@ -254,6 +254,14 @@ def _refine_ellipsoid(args, spec, model, obs):
         problem, lower, upper, obs.points, frames=obs.frames, config=config, progress=not args.quiet
     )
     elapsed = time.perf_counter() - t0
+    observed = np.isfinite(np.asarray(obs.points, float)).all(axis=-1).any(axis=-1)
+    rejected = track.rejected if track.rejected is not None else np.zeros(len(observed), bool)
+    if observed.any() and rejected[observed].all():
+        raise CLIError(
+            f"{obs.path}: no frame is consistent with the model: every observed frame "
+            f"was rejected as an outlier (are observation_bound, the initial bounds, the motion "
+            f"bounds or the constraints of {spec.path} too tight?)"
+        )
 
     estimate = track.to_json()
     estimate["config"] = {
@@ -273,6 +281,8 @@ def _refine_ellipsoid(args, spec, model, obs):
         "final_regions": int(counts[-1]),
         "max_regions": int(counts.max()),
         "final_bounds": {s: [float(lo[-1, j]), float(hi[-1, j])] for j, s in enumerate(names)},
+        "observed_frames": int(observed.sum()),
+        "rejected_frames": [int(f) for f in track.rejected_frames],
     }
 
     pick = _plot_order(names, model.links)
@@ -409,6 +419,15 @@ def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
         print(f"final frame: {summary['final_regions']} region(s); bounds:")
         for s, (lo, hi) in summary["final_bounds"].items():
             print(f"  {s:<12} [{lo + 0.0:.4g}, {hi + 0.0:.4g}]")  # + 0.0: no "-0"
+        rejected = summary["rejected_frames"]
+        if rejected:
+            shown = ", ".join(map(str, rejected[:10])) + (", ..." if len(rejected) > 10 else "")
+            print(
+                f"note: {len(rejected)} of {summary['observed_frames']} observed frames were "
+                f"rejected as outliers, their observations left out (rule 3): frames {shown}; "
+                "the bounds hold only if the model's bounds do (observation_bound, the "
+                "motion bounds, the constraints)"
+            )
     else:
         print(f"final frame: best of {summary['final_hypotheses']} hypothesis(es); mean ± std:")
         for s, m in summary["final_mean"].items():
@@ -619,7 +638,9 @@ def _run(args: argparse.Namespace) -> int:
         print(
             f"  stage 2  length bounds {s['length_width_px']:.3g} px wide on average (from "
             f"{s['initial_length_width_px']:.3g} px), flexion bounds "
-            f"{s['angle_width_deg']:.3g}° (the constraints allow {s['joint_range_deg']:.3g}°)"
+            f"{s['angle_width_deg']:.3g}° (the constraints allow {s['joint_range_deg']:.3g}°); "
+            f"{s['rejected_finger_frames']} of {s['observed_finger_frames']} observed "
+            "finger-frames rejected as outliers (rule 3)"
         )
     m = report.metrics
     if m is not None:

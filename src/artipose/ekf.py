@@ -187,7 +187,9 @@ class EKFProblem:
 
 @dataclass(frozen=True)
 class Hypothesis:
-    """One Gaussian hypothesis with its running log score and orientation (3d)."""
+    """One Gaussian hypothesis with its running log score and orientation (3d);
+    ``mirrored``: the links (1-based) of every mirrored linearisation on its way from the
+    first frame, in order (a link once per time it was mirrored)."""
 
     gaussian: Gaussian
     log_score: float = 0.0

@@ -4,7 +4,7 @@ An ellipsoid is ``E(c, P) = {x : (x - c)^T P^{-1} (x - c) <= 1}`` with ``P``
 symmetric positive definite, shape ``(n, n)``. A slab is
 ``S = {x : |m^T x - rho| <= half_width}``.
 
-The corrected formulas are those of SPEC §7.1-7.2: the stable centre update
+The corrected formulas are those of C1-C2 of docs/architecture.md: the stable centre update
 ``c + k eps P m``, the corrected cubic for the minimum-trace λ, the
 determinant criterion of appendix C, clipping of a slab to the ellipsoid's
 support interval, a floor on the half-width of vanishing slabs (with outward
@@ -33,7 +33,7 @@ __all__ = [
 ]
 
 _CRITERIA = ("trace", "det")
-MIN_HALF_WIDTH = 1e-6  # floor of c / sqrt(G): thinner slabs are widened to it (SPEC §7.1)
+MIN_HALF_WIDTH = 1e-6  # floor of c / sqrt(G): thinner slabs are widened to it (C1)
 _EPS = float(np.finfo(float).eps)  # machine epsilon of float64
 
 
@@ -225,7 +225,7 @@ def fuse_slab(
         Minimum trace (default; the thesis' choice) or minimum determinant.
     clip : bool
         Clip the slab to the ellipsoid's support interval along ``m`` first
-        (SPEC §7.1; never worse, and the first remedy of sec. 5.7.5).
+        (C1; never worse, and the first remedy of sec. 5.7.5).
 
     Returns
     -------
@@ -277,7 +277,7 @@ def predict_outer(
     A: ArrayLike | None,
     W: ArrayLike,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Outer ellipsoid of ``A E(center, shape) ⊕ E(0, W)`` with minimum trace (SPEC §7.2).
+    """Outer ellipsoid of ``A E(center, shape) ⊕ E(0, W)`` with minimum trace (C2).
 
     ``M(p) = (1 + 1/p) A P A^T + (1 + p) W`` contains the Minkowski sum for any
     ``p > 0``; ``p* = sqrt(tr(A P A^T) / tr W)`` minimises its trace. (The thesis'

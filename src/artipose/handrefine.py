@@ -60,6 +60,7 @@ from .setmember import (
     initial_region,
     region_contains_point,
     step,
+    step_outlier,
 )
 from .silhouette import Protrusion
 
@@ -148,6 +149,7 @@ class FingerTrack:
     frames: NDArray[np.int64]
     regions: list[list[Region]]
     observations: list[FingerObservation | None]
+    rejected: NDArray[np.bool_] | None = None  # (T,) observations left out (rule 3)
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``lower, upper`` (T, 6) of ``θ1..θ3, r1..r3`` over the regions (NaN without any);
@@ -374,6 +376,7 @@ def refine_hand(
     regions: list[list[list[Region]]] = [[[] for _ in range(T)] for _ in range(5)]
     observations: list[list[FingerObservation | None]] = [[None] * T for _ in range(5)]
     current: list[list[Region]] = [[] for _ in range(5)]
+    rejected = np.zeros((5, T), dtype=bool)
     init = np.empty((5, 3, 2))
     init[..., 0] = shape.lengths * (1.0 - config.length_spread)
     init[..., 1] = shape.lengths * (1.0 + config.length_spread)
@@ -390,7 +393,7 @@ def refine_hand(
                 if o is None:
                     continue
                 current[f] = _start(problem, shape, hyp.pose, f, init[f], lim, config)
-            current[f] = step(
+            current[f], rejected[f, k] = step_outlier(
                 problem,
                 current[f],
                 None if o is None else o.points,
@@ -400,7 +403,7 @@ def refine_hand(
             regions[f][k] = current[f]
     frames = np.arange(T)
     fingers = tuple(
-        FingerTrack(name, problems[f], frames, regions[f], observations[f])
+        FingerTrack(name, problems[f], frames, regions[f], observations[f], rejected[f])
         for f, name in enumerate(FINGERS)
     )
     angles = None if config.fit is None else fit_track(track, observations, config.fit)

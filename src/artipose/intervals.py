@@ -1,4 +1,4 @@
-"""Interval propagation of linear constraints over a box (SPEC §7.4 (2)).
+"""Interval propagation of linear constraints over a box (C4 of docs/architecture.md).
 
 The guides of a region (thesis eq. 5.17-5.18) are a box. Linear constraints
 ``a_k^T z <= b_k`` cut it further: for every row and every variable ``j`` with

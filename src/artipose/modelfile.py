@@ -455,6 +455,11 @@ def load_model(path: str | os.PathLike[str]) -> ModelSpec:
             raise r.fail(
                 f"[initial] {name}: a link length must be >= 0, got the interval [{lo:g}, {hi:g}]"
             )
+        if name.startswith(("theta", "omega")) and max(abs(lo), abs(hi)) > 2 * math.pi:
+            raise r.fail(
+                f"[initial] {name}: [{lo:g}, {hi:g}] reaches beyond 2 pi: angles are in rad "
+                f'(degrees? write ["{lo:g}*deg", "{hi:g}*deg"])'
+            )
         initial[name] = (lo, hi)
 
     # [constraints]
@@ -480,6 +485,13 @@ def load_model(path: str | os.PathLike[str]) -> ModelSpec:
             raise r.fail(f"[noise]: missing key '{key}' (expected a number > 0)")
     observation = r.bound(noise, "observation", "[noise]", positive=True)
     angle_change = r.bound(noise, "angle_change", "[noise]", positive=True)
+    for key in ("angle_change", "rotation_change"):
+        value = r.number(noise[key], f"[noise] {key}") if key in noise else 0.0
+        if value >= math.pi:
+            raise r.fail(
+                f"[noise] {key}: {value:g} rad a frame is half a turn or more: angles are "
+                f'in rad (degrees? write "{value:g}*deg")'
+            )
     root_change = 0.0
     if "root_change" in noise:
         root_change = r.bound(noise, "root_change", "[noise]", positive=False)

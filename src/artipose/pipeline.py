@@ -538,6 +538,12 @@ def run_pipeline(
         "statuses": stage1.summary.get("statuses", {}),
         "truth_note": stage1.summary.get("truth_note"),
         **bound_widths(ref),
+        "observed_finger_frames": int(
+            sum(o is not None for ft in ref.fingers for o in ft.observations)
+        ),
+        "rejected_finger_frames": int(
+            sum(int(ft.rejected.sum()) for ft in ref.fingers if ft.rejected is not None)
+        ),
     }
     return PipelineReport(out, tuple(written), metrics, summary, ref)
 

@@ -39,16 +39,27 @@ class SetMemberTrack:
     problem : ChainProblem
     frames : (T,) int array
     regions : list of lists of Region, one list per frame
+    rejected : (T,) bool array or None
+        Frames whose observations were rejected as outliers (:attr:`rejected_frames`).
     """
 
     problem: ChainProblem
     frames: NDArray[np.int64]
     regions: list[list[Region]]
+    rejected: NDArray[np.bool_] | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
         """Names of the bounded quantities: the state, then ``theta_star2..``."""
         return self.problem.guide_names
+
+    @property
+    def rejected_frames(self) -> NDArray[np.int64]:
+        """Frame numbers whose observations no region was consistent with (rule 3, sec.
+        5.6: the prediction was kept, the observations left out)."""
+        if self.rejected is None:
+            return np.zeros(0, dtype=np.int64)
+        return self.frames[self.rejected]
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Union over regions of the guide bounds per frame: ``lower, upper`` of shape (T, k).
@@ -72,6 +83,12 @@ class SetMemberTrack:
         ``q``, so the truth is re-expressed as ``log(q⁻¹ ⊗ q(ω_true))`` per region.
         """
         truth = np.asarray(truth, dtype=float)
+        n = self.problem.layout.size
+        if truth.shape != (len(self.regions), n):
+            raise ValueError(
+                f"truth must be (T, n) = ({len(self.regions)}, {n}): one state "
+                f"{self.problem.layout.names} per frame, got {truth.shape}"
+            )
         return np.array(
             [
                 any(
@@ -195,12 +212,25 @@ def _frame_numbers(points: NDArray[np.float64], frames: ArrayLike | None) -> NDA
     return frames
 
 
+def _check_points(points: ArrayLike, model) -> NDArray[np.float64]:
+    """``points`` as (T, links+1, d) float, T >= 1; ValueError naming the shape wanted."""
+    arr = np.asarray(points, dtype=float)
+    want = (model.links + 1, model.image_dim)
+    if arr.ndim != 3 or arr.shape[1:] != want or arr.shape[0] < 1:
+        raise ValueError(
+            f"points must be (T, {want[0]}, {want[1]}) for a {model.links}-link {model.space} "
+            f"chain (T frames, the root and every joint, image coordinates), got {arr.shape}"
+        )
+    return arr
+
+
 def _loop(step, state, points, frames, progress: bool, desc: str) -> list:
     """Step an estimator over frames 1.. (``state`` is that of frame 0); frame gaps are
     predicted through with ``step(state, None)``. Returns the state of every frame."""
     out = [state]
-    total = int(frames[-1] - frames[0]) if len(frames) else 0
+    total = int(frames[-1] - frames[0]) + 1 if len(frames) else 0
     with tqdm(total=total, disable=not progress, desc=desc, unit="frame") as bar:
+        bar.update(min(1, total))  # frame 0, done by the caller
         for t in range(1, len(frames)):
             for _ in range(int(frames[t] - frames[t - 1]) - 1):
                 state = step(state, None)
@@ -228,23 +258,34 @@ def run_setmember(
     ----------
     problem : ChainProblem
     lower, upper : (n,) arrays
-        Initial interval of each state variable.
+        Initial interval of each state variable (:meth:`ChainModel.layout` order; px
+        for the root and the lengths, rad for the angles).
     points : (T, links+1, d) array
-        Observed image points per frame, NaN where unobserved.
+        Observed image points per frame, px (the chain's own units), NaN where
+        unobserved.
     frames : (T,) int array, optional
         Frame numbers (gaps are predicted through without observation).
+
+    Observations that no region is consistent with are left out (rule 3, sec. 5.6) and
+    named by :attr:`SetMemberTrack.rejected_frames`: the bounds hold only when the
+    model's bounds hold, so a rejected frame says that one of them may not.
     """
     config = config or SetMemberConfig()
-    points = np.asarray(points, dtype=float)
+    points = _check_points(points, problem.model)
     frames = _frame_numbers(points, frames)
     region = setmember.initial_region(problem, lower, upper, orientation, config)
-    regions = setmember.update_regions(problem, region, points[0], config) or [region]
+    first = setmember.update_regions(problem, region, points[0], config)
+    rejected = [not first]  # rule 3 at frame 0 too: the initial region is kept
+    regions = first or [region]
 
     def step(state, obs):
-        return setmember.step(problem, state, obs, config)
+        state, outlier = setmember.step_outlier(problem, state, obs, config)
+        if obs is not None:  # one call per row of ``points``, in order
+            rejected.append(outlier)
+        return state
 
     out = _loop(step, regions, points, frames, progress, "ellipsoid")
-    return SetMemberTrack(problem, frames, out)
+    return SetMemberTrack(problem, frames, out, np.array(rejected, dtype=bool))
 
 
 def run_ekf(
@@ -263,7 +304,7 @@ def run_ekf(
     ``mean`` and ``std`` (n,) give the initial Gaussian over the state with velocities.
     """
     config = config or ekf.EKFConfig()
-    points = np.asarray(points, dtype=float)
+    points = _check_points(points, problem.model)
     frames = _frame_numbers(points, frames)
     hyp = ekf.initial_hypothesis(mean, std, orientation)
     hyps = [hyp]

@@ -11,7 +11,7 @@ Under orthographic projection (appendix A.1) the parts project exactly to simple
   capsule of the projected segment with the same radius: a point-to-segment distance.
 
 Pixels are sampled at their centres on a :class:`Window` (a crop of the image, possibly
-subsampled), so the search can render at reduced resolution (SPEC sec. 2, speed notes).
+subsampled), so the search can render at reduced resolution (rendering is stage 1's main cost).
 :func:`render_masks` evaluates these tests only near each part: both shapes are convex, so
 a part covers one span of columns per pixel row, and the spans (bounded in float64 with a
 margin far above the tests' rounding) tell which pixels pass or fail for sure; the test

@@ -14,7 +14,7 @@ observations act directly.
 
 One frame (:func:`step`):
 
-1. prediction (sec. 5.3 with the guaranteed bound of SPEC §7.2): Minkowski sum
+1. prediction (sec. 5.3 with the guaranteed bound of C2 in docs/architecture.md): Minkowski sum
    of the region and the noise box; angle guides widen, length guides stay
    and are fused back as slabs (eq. 5.32-5.34);
 2. observations, mode by mode (sec. 5.5): the differenced observation of link
@@ -70,6 +70,7 @@ __all__ = [
     "predict_region",
     "update_regions",
     "step",
+    "step_outlier",
     "region_contains_point",
 ]
 
@@ -130,7 +131,7 @@ class SetMemberConfig:
     criterion : {"trace", "det"}
         Slab fusion by minimum trace (default) or minimum determinant (appendix C).
     clip : bool
-        Clip slabs to the ellipsoid's support first (SPEC §7.1).
+        Clip slabs to the ellipsoid's support first (C1 in docs/architecture.md).
     compensate : bool
         Widen observation slabs by sampling (sec. 5.2). Off: the plain
         linearised slab, which is *not* guaranteed to contain the truth.
@@ -271,6 +272,21 @@ class ChainProblem:
     angle_change: float
     root_change: float = 0.0
     rotation_change: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.observation_bound) and self.observation_bound > 0):
+            raise ValueError(f"observation_bound must be > 0 px, got {self.observation_bound!r}")
+        for name in ("angle_change", "root_change", "rotation_change"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
+        n = self.model.layout(velocities=False).size
+        phi, b = np.asarray(self.phi), np.asarray(self.b)
+        if phi.ndim != 2 or phi.shape[1] != n or b.shape != (phi.shape[0],):
+            raise ValueError(
+                f"phi must be (K, {n}) and b (K,) for this chain's state, got {phi.shape} "
+                f"and {b.shape}"
+            )
 
     @property
     def layout(self) -> StateLayout:
@@ -1449,15 +1465,29 @@ def step(
 
     ``points`` (n+1, d) with NaN for unobserved points, or None for a frame
     with no observation at all (the prediction is kept); ``lines``: line observations
-    of joints (3d chains; see :class:`LineObservation`).
+    of joints (3d chains; see :class:`LineObservation`). A frame that no region is
+    consistent with is an outlier (rule 3): the prediction is kept, as
+    :func:`step_outlier` tells.
     """
+    return step_outlier(problem, regions, points, config, lines)[0]
+
+
+def step_outlier(
+    problem: ChainProblem,
+    regions: Sequence[Region],
+    points: ArrayLike | None,
+    config: SetMemberConfig | None = None,
+    lines: Sequence[LineObservation] = (),
+) -> tuple[list[Region], bool]:
+    """:func:`step`, and whether the frame's observations were rejected as an outlier
+    (rule 3: no region consistent with them; the prediction was kept)."""
     config = config or SetMemberConfig()
     st = _static(problem)
     predicted = [p for p in (predict_region(problem, r, config) for r in regions) if p is not None]
     if not predicted:
         predicted = list(regions)
     if points is None and not lines:
-        return predicted
+        return predicted, False
     if points is None:
         points = np.full((problem.model.links + 1, problem.model.image_dim), np.nan)
     out: list[Region] = []
@@ -1465,8 +1495,8 @@ def step(
         out.extend(update_regions(problem, p, points, config, lines))
     if not out:
         # rule 3: nothing consistent with the observation — treat it as an outlier
-        return predicted
+        return predicted, True
     out = _cap(st, out, config)
     if problem.model.space == "3d":
         out = [_recentre_orientation(problem, r) for r in out]
-    return out
+    return out, False

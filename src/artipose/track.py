@@ -1,4 +1,4 @@
-"""Stage 1 end to end: ``artipose track INPUT --out DIR`` (SPEC sec. 2).
+"""Stage 1 end to end: ``artipose track INPUT --out DIR`` (thesis ch. 2).
 
 :func:`run_track` reads INPUT (a folder of silhouette images, one image or a video) with
 :func:`artipose.frames.read_frames`, feeds every frame's mask to

@@ -1,6 +1,6 @@
 """Moments of a Gaussian cut by linear inequalities (thesis sec. 4.4, appendix B).
 
-Corrected closed forms (SPEC §7.3). For ``x ~ N(q, Q)`` and ``φ^T x <= b``, with
+Corrected closed forms (C3 of docs/architecture.md). For ``x ~ N(q, Q)`` and ``φ^T x <= b``, with
 ``s = sqrt(φ^T Q φ)`` and ``c = (b - φ^T q)/s`` the standardised distance of the
 face (negative: the mean violates the constraint), the truncated part has
 
