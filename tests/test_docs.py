@@ -95,7 +95,13 @@ def test_the_readme_python_example_runs(monkeypatch):
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert blocks
     monkeypatch.chdir(ROOT)
+    scopes = []
     for code in blocks:
         scope: dict = {}
         exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - our own README
-    assert scope["pose"].shape == (25,) and scope["index"].lengths.shape == (3, 2)
+        scopes.append(scope)
+    first, second = scopes
+    assert first["pose"].shape == (25,) and first["index"].lengths.shape == (3, 2)
+    track = second["chain_track"]
+    assert second["lo"].shape == second["hi"].shape == (len(track.frames), len(track.names))
+    assert (second["lo"] <= second["hi"]).all()
