@@ -371,6 +371,7 @@ def test_model_checked_before_observations(tmp_path, capsys):
         ("0,7,12.5", "joint 7 out of range 0..3"),
         ("0,-1,12.5", "out of range"),
         ("0,1,abc", "u is not a number"),
+        ("0,1,12,5", "got 4 (a decimal comma? write 12.5, not 12,5)"),
     ],
 )
 def test_bad_csv_row(tmp_path, capsys, row, text):
@@ -378,6 +379,14 @@ def test_bad_csv_row(tmp_path, capsys, row, text):
     check_refused(
         capsys, (CHAIN3 / "model.toml", obs), tmp_path / "out", [f"{obs}:{line_number}:", text]
     )
+
+
+def test_a_csv_with_another_separator_is_named(tmp_path, capsys):
+    text = (CHAIN3 / "observations.csv").read_text().replace(",", ";")
+    obs = tmp_path / "semicolons.csv"
+    obs.write_text(text)
+    line = check_refused(capsys, (CHAIN3 / "model.toml", obs), tmp_path / "out", [str(obs)])
+    assert "the separator must be ',', not ';'" in line
 
 
 def test_out_is_a_file(short, tmp_path, capsys):

@@ -264,9 +264,15 @@ def run_benchmarks(
         raise ValueError(f"unknown workload(s) {unknown}; known: {', '.join(workloads)}")
     results = []
     for name in names:
+        _note(name)
         build, target = workloads[name]
         results.append(_time(name, build(), frames, repeat, target))
     return results
+
+
+def _note(what: str) -> None:
+    """Progress on stderr, one line per workload, outside the timed code."""
+    print(f"bench: {what} ...", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- stage 1
@@ -338,6 +344,7 @@ def run_track_benchmarks(
     results = []
     for name in names:
         for beam in beams:
+            _note(f"track {name}, beam {beam}")
             tracker = RoughTracker(TrackConfig(beam=beam))
             t0 = time.perf_counter()
             for mask in seqs[name].masks:
@@ -421,6 +428,7 @@ def run_pipeline_benchmarks(
     refine_hand(warm.result(), rules)
     results = []
     for name in names:
+        _note(f"run {name}")
         tracker = RoughTracker(TrackConfig(beam=beam))
         t0 = time.perf_counter()
         for mask in seqs[name].masks:

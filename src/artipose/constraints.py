@@ -330,6 +330,10 @@ def _parse_expression(text: str, *, comparison: bool) -> ast.expr:
             raise _RuleError(_CMP_HINT) from None
         msg = _one_line(getattr(err, "msg", None) or str(err))
         what = "invalid syntax" if msg == "invalid syntax" else f"invalid syntax ({msg})"
+        col, body = getattr(err, "offset", None), src.strip()
+        if isinstance(col, int):  # 0 or past the end: the text stops where more was due
+            where = "at its end" if not 0 < col <= len(body) else f"at character {col}"
+            what += f" {where}"
         raise _RuleError(what) from None
     return tree.body
 
@@ -348,9 +352,12 @@ class _Builder:
     def unknown(self, name: str) -> _RuleError:
         if not self.names:
             return _RuleError(f"unknown name '{name}' (constants: {', '.join(CONSTANTS)})")
-        hint = difflib.get_close_matches(name, self.names, n=1)
+        hint = difflib.get_close_matches(name, (*self.names, *CONSTANTS), n=1)
         did = f"; did you mean '{hint[0]}'?" if hint else ""
-        return _RuleError(f"unknown parameter '{name}' (known: {', '.join(self.names)}){did}")
+        return _RuleError(
+            f"unknown parameter '{name}' (known: {', '.join(self.names)}; constants: "
+            f"{', '.join(CONSTANTS)}){did}"
+        )
 
     def build(self, node: ast.AST) -> _Lin:
         try:

@@ -320,7 +320,7 @@ def _run_ekf_experiment(
 ) -> dict:
     seq, mean, std, problem = _ekf_sequence(seed)
     t0 = time.perf_counter()
-    track = run_ekf(problem, mean, std, seq.points, config=config)
+    track = run_ekf(problem, mean, std, seq.points, config=config, progress=out is not None)
     elapsed = time.perf_counter() - t0
     truth = _truth_states(seq, True)
     metrics = _ekf_metrics(track, truth) | {
@@ -378,6 +378,7 @@ def run_static(seed: int, out: Path | None) -> dict:
         std,
         seq_g.points,
         config=ekf.EKFConfig(beam=1, mirror=False),
+        progress=out is not None,
     )
     m, s = track.best()
     i = lay.r.start + 2
@@ -386,7 +387,9 @@ def run_static(seed: int, out: Path | None) -> dict:
     seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq_u, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
-    strack = run_setmember(problem, lo, hi, seq_u.points, config=ESTIMATOR)
+    strack = run_setmember(
+        problem, lo, hi, seq_u.points, config=ESTIMATOR, progress=out is not None
+    )
     slo, shi = strack.bounds()
     j = problem.layout.r.start + 2
     truth_u = _truth_states(seq_u)
@@ -494,7 +497,7 @@ def run_multi_candidate(seed: int, out: Path | None) -> dict:
     seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
-    track = run_setmember(problem, lo, hi, seq.points, config=ESTIMATOR)
+    track = run_setmember(problem, lo, hi, seq.points, config=ESTIMATOR, progress=out is not None)
     truth = _truth_states(seq)
     metrics = {"frames": len(theta)} | _ellipsoid_summary(track, truth, problem.layout)
     metrics["regions_per_frame"] = [int(c) for c in track.counts()]
@@ -518,7 +521,9 @@ def run_sizes(seed: int, out: Path | None) -> dict:
     objects = {}
     for name, r in (("object1", [65.0, 55.0, 45.0]), ("object2", [75.0, 65.0, 55.0])):
         seq = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
-        track = run_setmember(problem, lo, hi, seq.points, config=ESTIMATOR)
+        track = run_setmember(
+            problem, lo, hi, seq.points, config=ESTIMATOR, progress=out is not None
+        )
         truth = _truth_states(seq)
         summary = _ellipsoid_summary(track, truth, lay)
         summary["truth"] = dict(zip(("r1", "r2", "r3"), r, strict=True))
@@ -598,7 +603,14 @@ def run_ekf_vs_ellipsoid(seed: int, out: Path | None) -> dict:
     # motion model: white acceleration noise 0.01 rad/frame² per joint (the modelling choice
     # of the EKF experiments, the scale of the accelerations of the 90-frame vibration)
     eproblem = ekf_problem(TABLE_51_RULES, acceleration_std=0.01)
-    etrack = run_ekf(eproblem, mean, std, seq_g.points, config=ekf.EKFConfig(beam=4, mirror=True))
+    etrack = run_ekf(
+        eproblem,
+        mean,
+        std,
+        seq_g.points,
+        config=ekf.EKFConfig(beam=4, mirror=True),
+        progress=out is not None,
+    )
     etruth = _truth_states(seq_g, True)
     eheld = etrack.held(etruth, lay.theta_star_rows()[1])
     r3 = lay.r.start + 2
@@ -606,7 +618,9 @@ def run_ekf_vs_ellipsoid(seed: int, out: Path | None) -> dict:
     seq_u = make_sequence(model, theta, r, bound=OBSERVATION_BOUND, rng=rng)
     lo, hi = _initial_box(seq_u, 0.1, 20.0, rng)
     problem = ellipsoid_problem()
-    strack = run_setmember(problem, lo, hi, seq_u.points, config=ESTIMATOR)
+    strack = run_setmember(
+        problem, lo, hi, seq_u.points, config=ESTIMATOR, progress=out is not None
+    )
     struth = _truth_states(seq_u)
     summary = _ellipsoid_summary(strack, struth, problem.layout)
     metrics = {

@@ -551,7 +551,11 @@ def _parse_header(path: str, line: int, fields: list[str], expected: tuple[str, 
     extra = [s for s in names if s not in expected]
     if extra:
         shown = ", ".join(repr(s) for s in extra)
-        raise InputError(f"{path}:{line}: unexpected column(s) {shown} (expected header {want})")
+        sep = next((c for c in ";\t|" if any(c in s for s in extra)), None)
+        hint = f"; the separator must be ',', not {sep!r}" if sep else ""
+        raise InputError(
+            f"{path}:{line}: unexpected column(s) {shown} (expected header {want}){hint}"
+        )
     missing = [s for s in expected if s not in names]
     if missing:
         raise InputError(
@@ -613,9 +617,13 @@ def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observat
             header = _parse_header(p, lineno, fields, expected)
             continue
         if len(fields) != len(header):
+            decimal = len(fields) > len(header) and all(
+                f.strip().lstrip("+-").isdigit() for f in fields if f.strip()
+            )
+            hint = " (a decimal comma? write 12.5, not 12,5)" if decimal else ""
             raise InputError(
                 f"{p}:{lineno}: expected {len(header)} fields ({','.join(header)}), "
-                f"got {len(fields)}"
+                f"got {len(fields)}{hint}"
             )
         cell = dict(zip(header, fields, strict=True))
         frame_text = cell["frame"].strip()

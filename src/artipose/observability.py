@@ -396,6 +396,11 @@ def _plot(path: Path, runs: Sequence[dict[str, Any]]) -> None:
     names = sorted({r["scenario"] for r in runs})
     fig, ax = plt.subplots(figsize=(7.5, 3.8))
     width = 0.8 / max(len(names), 1)
+    tried = np.zeros(15, dtype=bool)
+    for p in (p for r in runs for p in r["phalanges"]):
+        tried[3 * FINGERS.index(p["finger"]) + p["phalanx"]] = True
+    for x in np.flatnonzero(~tried):  # an empty place is not a span of 0
+        ax.text(x, 0.02, "not run", rotation=90, ha="center", va="bottom", fontsize=7, color="0.4")
     for i, name in enumerate(names):
         vals = np.zeros((5, 3))
         n = np.zeros((5, 3))

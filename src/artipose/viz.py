@@ -25,6 +25,12 @@ def _label(name: str) -> str:
         return rf"$\theta_{{{name[5:]}}}$ [rad]"
     if name.startswith("r") and name[1:].isdigit():
         return rf"$r_{{{name[1:]}}}$ [px]"
+    if name in ("u0", "v0"):
+        return rf"${name[0]}_0$ [px]"
+    if name.startswith("omega_"):
+        return rf"$\omega_{name[6:]}$ [rad]"
+    if name.startswith("dtheta"):
+        return rf"$\dot\theta_{{{name[6:]}}}$ [rad/frame]"
     return name
 
 
@@ -91,10 +97,13 @@ def plot_ranges(
             label="range",
         )
         if per_region is not None:
+            first = True
             for t, regs in zip(frames, per_region, strict=True):
                 if len(regs) > 1:
                     for lo, hi in regs:
-                        ax.plot([t, t], [lo[j], hi[j]], color="tab:orange", lw=0.6)
+                        label = "one region (of several)" if first else None
+                        ax.plot([t, t], [lo[j], hi[j]], color="tab:orange", lw=0.6, label=label)
+                        first = False
         if truth is not None:
             ax.plot(frames, truth[:, j], color="k", lw=1.0, label="truth")
         ax.set_ylabel(_label(name))
