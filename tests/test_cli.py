@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import subprocess
@@ -204,6 +205,27 @@ def test_refine_names_the_frames_it_rejected(short, tmp_path, capsys):
     line = one_line_error(capsys)
     assert "far.csv: no frame is consistent with the model" in line
     assert not (tmp_path / "x").exists()
+
+
+def test_refine_with_only_the_fixed_roots_rows_says_it_learnt_nothing(short, tmp_path, capsys):
+    """Rows of the fixed root only are no observation: the summary says so, and an
+    angle bound a turn wide is called unbounded."""
+    model, obs = short
+    rows = obs.read_text().splitlines()
+    root_only = tmp_path / "root.csv"
+    root_only.write_text(
+        "\n".join(r for r in rows if not r[:1].isdigit() or r.split(",")[1] == "0") + "\n"
+    )
+    assert refine(model, root_only, tmp_path / "out", "--method", "ellipsoid") == 0
+    printed = capsys.readouterr().out
+    assert "note: no frame observes a joint other than the fixed root" in printed
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["observed_frames"] == 0 and summary["rejected_frames"] == []
+    for name, (lo, hi) in summary["final_bounds"].items():
+        line = next(s for s in printed.splitlines() if s.split()[:1] == [name])
+        wide = name.startswith("theta") and hi - lo >= 2 * math.pi
+        assert ("unbounded" in line) == wide, line
+    assert "unbounded" in printed  # theta1 has no rule: with nothing seen the predictions open it
 
 
 def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path, capsys):

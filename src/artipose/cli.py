@@ -254,7 +254,9 @@ def _refine_ellipsoid(args, spec, model, obs):
         problem, lower, upper, obs.points, frames=obs.frames, config=config, progress=not args.quiet
     )
     elapsed = time.perf_counter() - t0
-    observed = np.isfinite(np.asarray(obs.points, float)).all(axis=-1).any(axis=-1)
+    first = 1 if model.root == "fixed" else 0  # a fixed root's rows are not observations
+    seen = np.isfinite(np.asarray(obs.points, float)[:, first:])
+    observed = seen.any(axis=-1).any(axis=-1)  # a coordinate counts on its own
     rejected = track.rejected if track.rejected is not None else np.zeros(len(observed), bool)
     if observed.any() and rejected[observed].all():
         raise CLIError(
@@ -418,8 +420,15 @@ def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
     if method == "ellipsoid":
         print(f"final frame: {summary['final_regions']} region(s); bounds:")
         for s, (lo, hi) in summary["final_bounds"].items():
-            print(f"  {s:<12} [{lo + 0.0:.4g}, {hi + 0.0:.4g}]")  # + 0.0: no "-0"
+            turn = s.startswith(("theta", "omega")) and hi - lo >= 2 * math.pi
+            note = "  (a turn or wider: unbounded)" if turn else ""
+            print(f"  {s:<12} [{lo + 0.0:.4g}, {hi + 0.0:.4g}]{note}")  # + 0.0: no "-0"
         rejected = summary["rejected_frames"]
+        if summary["observed_frames"] == 0:
+            print(
+                "note: no frame observes a joint other than the fixed root (its rows are "
+                "ignored): the bounds are the initial ones, widened by the motion bounds"
+            )
         if rejected:
             shown = ", ".join(map(str, rejected[:10])) + (", ..." if len(rejected) > 10 else "")
             print(
