@@ -104,8 +104,9 @@ def test_otsu_on_noisy_grey_blob() -> None:
     # a colour version of the same picture segments the same way
     rgb = np.repeat(img[:, :, None], 3, axis=2)
     np.testing.assert_array_equal(segment(rgb), mask)
-    # as_mask on an image of many levels (a mask stored lossily): above half of 255
-    np.testing.assert_array_equal(segment(img, as_mask=True), img > 127.5)
+    # as_mask on a grey picture (its levels fill the range: not a lossy mask): any nonzero
+    # pixel is hand, so the noisy background is hand too
+    assert segment(img, as_mask=True).sum() == np.count_nonzero(img)
 
 
 @pytest.mark.parametrize("sigma", [2.0, 4.0, 8.0])
@@ -133,6 +134,22 @@ def test_a_mask_stored_lossily_is_read_at_half_scale() -> None:
     np.testing.assert_array_equal(segment(blob.astype(np.uint8), as_mask=True), blob)  # 0/1
 
 
+def test_a_part_label_image_and_deep_frames_keep_their_hand() -> None:
+    """17 values (the 16 parts of the hand model and the background) are a label image,
+    not a lossy mask; a 12-bit camera's frames in uint16 keep their contrast."""
+    labels = np.zeros((40, 50), np.uint8)
+    for k in range(1, 17):
+        labels[2 * k : 2 * k + 2, 5:45] = k
+    np.testing.assert_array_equal(segment(labels, as_mask=True), labels != 0)
+    blob = disk((60, 80), (30, 40), 15)
+    rng = np.random.default_rng(3)
+    deep = np.where(blob, 4000.0, 100.0) + rng.normal(0.0, 30.0, blob.shape)
+    deep = np.clip(deep, 0, 4095).astype(np.uint16)
+    assert np.count_nonzero(segment(deep) != blob) < 0.01 * blob.size
+    dark = np.clip(100.0 + rng.normal(0.0, 30.0, blob.shape), 0, 4095).astype(np.uint16)
+    assert not segment(dark).any()  # the same sensor's noise alone: no hand
+
+
 def test_a_folder_of_images_of_two_sizes_is_refused(tmp_path: Path) -> None:
     """A frame of another size (a second camera, a thumbnail left in the folder) is named
     before anything is read."""
@@ -143,7 +160,7 @@ def test_a_folder_of_images_of_two_sizes_is_refused(tmp_path: Path) -> None:
         read_frames(tmp_path)
     text = str(err.value)
     assert "\n" not in text and text.startswith(str(tmp_path / "thumb.png"))
-    assert "8x6 px, unlike the 32x24 of the frames before it (from 0000.png)" in text
+    assert "8x6 px, unlike the 32x24 of 3 of the 4 images" in text
     assert len(list(read_frames(tmp_path, select=range(0, 3)))) == 3  # the range leaves it out
 
 

@@ -218,11 +218,18 @@ def test_coco_people_without_keypoints_are_not_counted_and_ids_match_as_text(tmp
     np.testing.assert_array_equal(kp.frames, [0, 1])
     np.testing.assert_allclose(kp.points, p)
     assert kp.crowded == 0
+    doc["images"] = [{"id": 1}, {"id": "2"}]  # one written as a number, one as text
+    np.testing.assert_allclose(read_keypoints(write(tmp_path, "mixed.json", doc)).points, p)
     doc["images"] = [{"id": "a"}, {"id": "b"}]
     path = write(tmp_path, "ids.json", doc)
     with pytest.raises(InputError) as err:
         read_keypoints(path)
     assert "no annotation's image_id is the id of an image" in one_line(err, path)
+    doc["images"] = []
+    path = write(tmp_path, "no_images.json", doc)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path)
+    assert "no images" in one_line(err, path)
 
 
 def test_coco_wholebody_hands_and_body(tmp_path):
@@ -296,6 +303,7 @@ def one_line(err: pytest.ExceptionInfo, path) -> str:
         ('{"frames": 3}', "frames"),
         ('{"frames": [{"frame": 0, "hands": []}]}', "no landmarks"),
         ('{"frames": [{"frame": -1, "landmarks": []}]}', "non-negative"),
+        ('{"frames": [{"frame": "\u00b2", "landmarks": []}]}', "non-negative"),
         ('{"frames": []}', "no frame with keypoints"),
         ('{"annotations": [{"image_id": 1, "keypoints": [1, 2]}]}', "triples"),
     ],
@@ -330,6 +338,20 @@ def test_normalised_coordinates_without_image_size(tmp_path):
     with pytest.raises(InputError) as err:
         read_keypoints(path)
     assert "look normalised" in one_line(err, path)
+
+
+def test_placeholder_points_do_not_make_px_look_normalised(tmp_path):
+    """Undetected points written as (0, 0) with visibility 0 in a px file: the scale is
+    judged on the points that are read."""
+    rng = np.random.default_rng(11)
+    pts = random_points(rng, 3, 21)
+    vis = np.ones((3, 21))
+    pts[:, 2:] = 0.0  # 19 of 21 points are placeholders
+    vis[:, 2:] = 0.0
+    path = write(tmp_path, "zeros.json", mediapipe_doc(pts, size=None, visibility=vis))
+    kp = read_keypoints(path, min_confidence=0.5)
+    np.testing.assert_allclose(kp.points[:, :2], pts[:, :2])
+    assert np.isnan(kp.points[:, 2:]).all()
 
 
 def test_an_image_size_on_some_frames_or_with_px_is_refused(tmp_path):
@@ -383,6 +405,11 @@ def test_mediapipe_holistic_keyed_frames_and_frame_numbers(tmp_path):
     np.testing.assert_allclose(kp.points, right)
     np.testing.assert_allclose(read_keypoints(path, part="left_hand").points, left)
     np.testing.assert_allclose(read_keypoints(path, part="body").points, pose)
+    # a Holistic exporter leaves out a hand it did not see: that frame has no such hand
+    del frames[1]["right_hand_landmarks"]
+    kp = read_keypoints(write(tmp_path, "holistic_gap.json", doc), part="right_hand")
+    np.testing.assert_array_equal(kp.frames, [7])
+    np.testing.assert_allclose(kp.points[0], right[0])
     keyed = {"image_width": 640, "image_height": 480}
     keyed.update({str(12 - 5 * t): {"landmarks": marks(right[t])} for t in range(2)})
     kp = read_keypoints(write(tmp_path, "keyed.json", keyed))

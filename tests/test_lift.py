@@ -170,6 +170,28 @@ def test_outlier_frame_is_skipped(tmp_path):
     assert res.contains_angles(theta[:, 1:])[keep].all()
 
 
+def test_a_frame_that_fits_each_box_alone_but_not_with_the_others_is_an_outlier(monkeypatch):
+    """Seed 6 with points off by up to 6 px and a 0.5 px bound: at some frame every box
+    passes the frame's own test, yet the bisection against all frames so far keeps no
+    box. That frame is an outlier; the boxes before it are kept."""
+    from artipose import lift as lift_module
+
+    points, X, theta, lengths, rules = chain_sequence(6, 3, 30, 6.0)
+    config = LiftConfig(observation_bound=0.5, max_boxes=300)
+    emptied = []
+    refine = lift_module._refine
+
+    def spy(*args, **kwargs):
+        lo, hi = refine(*args, **kwargs)
+        emptied.append(lo.shape[0] == 0)
+        return lo, hi
+
+    monkeypatch.setattr(lift_module, "_refine", spy)
+    res = lift_chain(points, rules, config=config, max_length=3 * lengths.max())
+    assert any(emptied)  # the case this test is for happened
+    assert res.outliers.sum() >= sum(emptied) and res.boxes > 0
+
+
 @settings(max_examples=6, deadline=None)
 @given(seed=SEEDS)
 def test_an_observation_bound_far_too_small_leaves_outliers_not_an_empty_set(seed):
@@ -414,10 +436,23 @@ def test_lift_hand_from_mediapipe_json(tmp_path, capsys):
     assert len(angles) == T * 5 * 2
     assert {r["angle"] for r in angles} == {"theta2", "theta3"}
     assert all(float(r["lower_rad"]) <= float(r["upper_rad"]) for r in angles)
-    by_frame = {int(r["frame"]): r["observed"] for r in angles if r["chain"] == "index"}
     chain = by_name["index"]["frames"]
-    assert set(by_frame) == {f["frame"] for f in chain}
-    assert all(by_frame[f["frame"]] == str(int(f["observed"] and not f["outlier"])) for f in chain)
+    for name, k in (("theta2", 0), ("theta3", 1)):  # an angle is seen with both its bones
+        col = {
+            int(r["frame"]): r["observed"]
+            for r in angles
+            if r["chain"] == "index" and r["angle"] == name
+        }
+        assert set(col) == {f["frame"] for f in chain}
+        for f in chain:
+            seen = f["bones_observed"][k] and f["bones_observed"][k + 1] and not f["outlier"]
+            assert col[f["frame"]] == str(int(seen))
+    hidden_tip = [f["frame"] for f in chain if not f["bones_observed"][2]]
+    assert hidden_tip and all(
+        r["observed"] == "0"
+        for r in angles
+        if r["chain"] == "index" and r["angle"] == "theta3" and int(r["frame"]) in hidden_tip
+    )
     hyps = read_csv(out / "hypotheses.csv")
     assert len(hyps) == T * len(sk.chains)
     for name in ("lengths.png", "angles.png"):

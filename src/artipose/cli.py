@@ -257,7 +257,7 @@ def _refine_ellipsoid(args, spec, model, obs):
     first = 1 if model.root == "fixed" else 0  # a fixed root's rows are not observations
     seen = np.isfinite(np.asarray(obs.points, float)[:, first:])
     observed = seen.any(axis=-1).any(axis=-1)  # a coordinate counts on its own
-    rejected = track.rejected if track.rejected is not None else np.zeros(len(observed), bool)
+    rejected = track.rejected
     if observed.any() and rejected[observed].all():
         raise CLIError(
             f"{obs.path}: no frame is consistent with the model: every observed frame "
@@ -817,7 +817,8 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--mask",
         action="store_true",
-        help="the images are masks: every nonzero pixel is hand (default: Otsu threshold)",
+        help="the images are masks: a nonzero pixel is hand, or one above half the "
+        "brightest value of a mask stored lossily (default: Otsu threshold)",
     )
     parser.add_argument(
         "--frame-range",

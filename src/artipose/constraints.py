@@ -331,7 +331,8 @@ def _parse_expression(text: str, *, comparison: bool) -> ast.expr:
         msg = _one_line(getattr(err, "msg", None) or str(err))
         what = "invalid syntax" if msg == "invalid syntax" else f"invalid syntax ({msg})"
         col, body = getattr(err, "offset", None), src.strip()
-        if isinstance(col, int):  # 0 or past the end: the text stops where more was due
+        if isinstance(col, int) and body == text.strip():  # no place after a rewrite of |, ≤
+            # 0 or past the end: the text stops where more was due
             where = "at its end" if not 0 < col <= len(body) else f"at character {col}"
             what += f" {where}"
         raise _RuleError(what) from None

@@ -17,8 +17,8 @@ Segmentation (:func:`segment`): the hand is bright on a dark background. A binar
 (two distinct values) is taken as it is, the brighter value being the hand; any other
 image is thresholded with Otsu's method on its grey levels (a split of less than
 :data:`MIN_CONTRAST` is noise: no hand). With ``as_mask`` the images are masks: nonzero
-is hand, or above half of full scale for a mask stored lossily. Every image of a folder
-must have one size.
+is hand, or above half its brightest value for a mask stored lossily. Every image of a
+folder must have one size.
 
 Problems with INPUT as a whole are an :class:`~artipose.modelfile.InputError` whose
 message is one line, ``PATH: what is wrong``. A single unreadable image inside a folder
@@ -245,18 +245,19 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
     ``image``: (H, W) or (H, W, 3|4) of any numeric dtype (an alpha channel is ignored).
     Returns (H, W) bool.
 
-    * ``as_mask``: a mask or label image (at most 16 distinct values: ``0/1``, ``0/255``,
-      part labels): the nonzero pixels are hand; with more values (a mask stored with
-      lossy compression, whose edges and background take many levels near 0 and full
-      scale) the pixels above half of full scale (255 for uint8, 1.0 for floats); in any
-      colour channel.
+    * ``as_mask``: a mask or label image (``0/1``, ``0/255``, part labels): the nonzero
+      pixels are hand; a mask stored with lossy compression (more than 16 values, under
+      5 % of its nonzero pixels between a tenth and nine tenths of its brightest value:
+      its levels crowd near 0 and near the top) is read at half its brightest value; in
+      any colour channel.
     * binary image (exactly two distinct grey levels): the brighter level is hand.
     * uniform image (one grey level, where Otsu's threshold is undefined): all hand when
       the level is above half of full scale, else none.
     * otherwise: grey levels (ITU-R 709 luma for colour) thresholded with Otsu's method
       (``skimage.filters.threshold_otsu``), pixels above the threshold are hand, unless
       the two classes' mean levels differ by less than :data:`MIN_CONTRAST` of full
-      scale: then the image is background only (sensor noise on a dark frame), no hand.
+      scale (255 for uint8, 1.0 for floats, the sensor depth for wider integers): then
+      the image is background only (sensor noise on a dark frame), no hand.
     """
     arr = _normalise_channels(np.asarray(image))
     if arr.dtype == np.bool_:
@@ -264,10 +265,14 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
     if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
         raise ValueError(f"unsupported image dtype {arr.dtype}")
     if as_mask:
-        if len(np.unique(arr)) <= _LABEL_LEVELS:
-            nz = arr != 0
-        else:
-            nz = arr > 0.5 * _full_scale(arr.dtype)
+        nz = arr != 0
+        top = float(arr.max()) if arr.size else 0.0
+        if top > 0 and len(np.unique(arr)) > _LABEL_LEVELS:
+            # a mask stored lossily: its levels crowd near 0 and near its top, the edges'
+            # ringing between; a label image's levels fill the range
+            between = np.count_nonzero((arr > 0.1 * top) & (arr < 0.9 * top))
+            if between < 0.05 * max(1, np.count_nonzero(nz)):
+                nz = arr > 0.5 * top
         return np.any(nz, axis=2) if nz.ndim == 3 else nz
     if arr.ndim == 3:
         rgb = arr.astype(np.float64)
@@ -290,9 +295,20 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
     from skimage.filters import threshold_otsu
 
     hand = grey > threshold_otsu(grey)
-    if grey[hand].mean() - grey[~hand].mean() < MIN_CONTRAST * _full_scale(arr.dtype):
+    if grey[hand].mean() - grey[~hand].mean() < MIN_CONTRAST * _contrast_scale(arr):
         return np.zeros(grey.shape, dtype=bool)
     return hand
+
+
+def _contrast_scale(arr: NDArray) -> float:
+    """Full scale for :data:`MIN_CONTRAST`: the dtype's for 8-bit and float images; for
+    wider integers the smallest of the usual sensor depths (10, 12, 14, 16 bits) that
+    holds the image's brightest value (a 12-bit camera's frames in uint16 reach 4095)."""
+    full = _full_scale(arr.dtype)
+    if not np.issubdtype(arr.dtype, np.integer) or np.dtype(arr.dtype).itemsize == 1:
+        return full
+    top = float(arr.max()) if arr.size else 0.0
+    return next((float(2**b - 1) for b in (10, 12, 14, 16) if top <= 2**b - 1), full)
 
 
 def list_inputs(path: str | os.PathLike[str]) -> tuple[str, list[Path] | Path]:
@@ -422,25 +438,31 @@ def _frame_from_array(index: int, name: str, raw: NDArray, as_mask: bool) -> Fra
 
 
 def _check_sizes(folder: str, paths: list[Path]) -> None:
-    """InputError naming the first image whose size differs from the first one's (from
-    the files' headers; files pillow cannot open are left to be unreadable frames)."""
+    """InputError naming the first image whose size is not the one most of the folder's
+    images have (from the files' headers; a file pillow cannot open is left to be an
+    unreadable frame)."""
+    from collections import Counter
+
     from PIL import Image
 
-    first: tuple[Path, tuple[int, int]] | None = None
+    sizes: list[tuple[Path, tuple[int, int]]] = []
     for p in paths:
         try:
             with Image.open(p) as im:
-                size = im.size
+                sizes.append((p, im.size))
         except Exception:
             continue
-        if first is None:
-            first = (p, size)
-        elif size != first[1]:
-            (w, h), (w0, h0) = size, first[1]
-            raise InputError(
-                f"{p}: {w}x{h} px, unlike the {w0}x{h0} of the frames before it (from "
-                f"{first[0].name}); every frame of {folder} must have one size"
-            )
+    if not sizes:
+        return
+    counts = Counter(size for _, size in sizes)
+    (w0, h0), n = counts.most_common(1)[0]
+    odd = next(((p, z) for p, z in sizes if z != (w0, h0)), None)
+    if odd is not None:
+        p, (w, h) = odd
+        raise InputError(
+            f"{p}: {w}x{h} px, unlike the {w0}x{h0} of {n} of the {len(sizes)} images; every "
+            f"frame of {folder} must have one size"
+        )
 
 
 def _folder_frames(paths: list[Path], as_mask: bool) -> Iterator[Frame]:

@@ -55,6 +55,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -79,6 +80,8 @@ _LANDMARK_KEYS = (
 )
 _HANDEDNESS_KEYS = ("handedness", "multi_handedness")
 _FRAME_KEYS = ("frame", "frame_index", "frame_id", "frame_number")
+_DIGITS = re.compile(r"[0-9]+")
+_HOLISTIC_HANDS = ("left_hand_landmarks", "right_hand_landmarks")
 _WHOLEBODY_SLICES = {
     "body": slice(0, 17),
     "left_hand": slice(91, 112),
@@ -310,7 +313,7 @@ def _frame_list(path: str, data: Any) -> tuple[list[tuple[Any, Any]], Any]:
     frames = data.get("frames", data) if isinstance(data, dict) else data
     if isinstance(frames, dict):
         keyed = {k: v for k, v in frames.items() if k not in ("image_width", "image_height")}
-        if keyed and all(isinstance(k, str) and k.strip().isdigit() for k in keyed):
+        if keyed and all(isinstance(k, str) and _DIGITS.fullmatch(k.strip()) for k in keyed):
             return sorted(((int(k), v) for k, v in keyed.items()), key=lambda kv: kv[0]), top
         raise InputError(
             f"{path}: expected MediaPipe JSON: an object with a 'frames' list, a list of "
@@ -326,7 +329,7 @@ def _frame_number(path: str, where: str, frame: dict, default: Any) -> int:
     ``frame_number``: an integer or a string of digits), else ``default``."""
     key = next((k for k in _FRAME_KEYS if k in frame), None)
     number = default if key is None else frame[key]
-    if isinstance(number, str) and number.strip().isdigit():
+    if isinstance(number, str) and _DIGITS.fullmatch(number.strip()):
         number = int(number)
     if isinstance(number, bool) or not isinstance(number, int) or number < 0:
         raise InputError(f"{path}: {where}: '{key or 'frame'}' must be a non-negative integer")
@@ -337,8 +340,12 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
     entries, top = _frame_list(path, data)
     top_size = None if top is None else _image_size(path, "the file", top)
     keys = _LANDMARK_KEYS
+    holistic = False  # a Holistic file: a frame without its hand key has no such hand
     if part in ("left_hand", "right_hand"):  # Holistic: left/right_hand_landmarks
         keys = (f"{part.split('_')[0]}_hand_landmarks", *keys)
+        holistic = any(
+            isinstance(fr, dict) and any(k in fr for k in _HOLISTIC_HANDS) for _, fr in entries
+        )
     rows = []
     sizes: list[tuple[float, float] | None] = []
     most = 0  # the most detections in one frame (of the hand asked for, where labelled)
@@ -353,6 +360,8 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
         number = _frame_number(path, where, frame, pos)
         where = f"frame {number}"
         size = _image_size(path, where, frame) or top_size
+        if holistic and keys[0] not in frame:
+            continue  # Holistic leaves out a hand it did not see
         key = next((k for k in keys if k in frame), None)
         if key is None:
             raise InputError(f"{path}: {where}: no landmarks (expected one of {', '.join(keys)})")
@@ -374,7 +383,7 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
     if not rows and person > 0 and most > 0:
         what = f" labelled {part.split('_')[0]!r}" if labelled else ""
         raise _no_detection(path, person, most, what)
-    _check_scale(path, rows, sizes)
+    _check_scale(path, rows, sizes, min_conf)
     rows = [
         (n, p if z is None else [(x * z[0], y * z[1], c) for x, y, c in p])
         for (n, p), z in zip(rows, sizes, strict=True)
@@ -383,7 +392,10 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
 
 
 def _check_scale(
-    path: str, rows: list[tuple[int, list]], sizes: list[tuple[float, float] | None]
+    path: str,
+    rows: list[tuple[int, list]],
+    sizes: list[tuple[float, float] | None],
+    min_conf: float = 0.0,
 ) -> None:
     """Refuse coordinates whose scale the file leaves unclear: an image size on some
     frames only, normalised-looking coordinates without one, px with one."""
@@ -395,7 +407,17 @@ def _check_scale(
             f"{path}: frame {with_size} gives image_width and image_height and frame "
             f"{without} does not; give them on every frame or once at the top level"
         )
-    raw = np.array([c for _, p in rows for x, y, _ in p for c in (x, y)], dtype=float)
+    # the points that will be read: not under min_conf, not a (0, 0) placeholder
+    raw = np.array(
+        [
+            c
+            for _, p in rows
+            for x, y, conf in p
+            if not (conf < min_conf or (x == 0 and y == 0))
+            for c in (x, y)
+        ],
+        dtype=float,
+    )
     raw = raw[np.isfinite(raw)]
     if raw.size < 6:
         return
@@ -495,14 +517,16 @@ def _read_coco(
         else:
             numbers = list(range(len(images)))
         order = list(zip(numbers, ids, strict=True))
-        if by_image and not any(i in by_image for i in ids):
-            by_text = {str(i): v for i, v in by_image.items()}
-            if not any(str(i) in by_text for i in ids):
-                raise InputError(
-                    f"{path}: no annotation's image_id is the id of an image (ids like "
-                    f"{ids[0]!r}, image_ids like {next(iter(by_image))!r})"
-                )
-            by_image = {i: by_text[str(i)] for i in ids if str(i) in by_text}  # '7' and 7
+        by_text: dict[str, list[dict]] = {}  # '7' and 7 are one image
+        for i, found in by_image.items():
+            by_text.setdefault(str(i), []).extend(found)
+        if by_text and not any(str(i) in by_text for i in ids):
+            example = f"ids like {ids[0]!r}, " if ids else "no images, "
+            raise InputError(
+                f"{path}: no annotation's image_id is the id of an image ({example}image_ids "
+                f"like {next(iter(by_image))!r})"
+            )
+        by_image = {i: by_text.get(str(i), []) for i in ids}
     else:
         if not all(isinstance(i, int) and not isinstance(i, bool) for i in by_image):
             raise InputError(

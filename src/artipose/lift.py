@@ -549,7 +549,8 @@ def lift_chain(
     config : LiftConfig
     joints : names of the joints (default ``j0..jn``); ``name`` the chain's name.
     max_length : float or (n,) array, optional
-        Upper bound of each bone, px; overrides ``config.max_length``.
+        Upper bound of each bone, px; overrides ``config.max_length`` (this function
+        lifts one chain: ``config.chain_max_length`` is :func:`lift`'s to apply).
     progress : show a progress bar over the frames; ``on_frame`` is called after each
         frame (an outer progress bar's update).
 
@@ -608,10 +609,10 @@ def lift_chain(
                 nlo, nhi = _refine(
                     bones, nlo[good], hi[good], np.array([*seen, t]), r, config, floor
                 )
-                good = np.ones(nlo.shape[0], dtype=bool)
+                good = np.ones(nlo.shape[0], dtype=bool)  # the boxes left, if any
             if good.any():
                 seen.append(t)
-                lo, hi = nlo, nhi
+                lo, hi = nlo, nhi  # nhi is bound: good.any() needs the branch above
             else:
                 outliers[t] = True  # nothing consistent: keep the boxes, skip the frame
         running[t, :, 0] = lo.min(axis=0)
@@ -908,8 +909,8 @@ def write_lift(
     * ``lift.json``: everything (:func:`result_json`);
     * ``lengths.csv``: ``chain,bone,from,to,lower_px,upper_px``;
     * ``angles.csv``: ``frame,chain,observed,angle,joint,lower_rad,upper_rad``
-      (``observed`` 0 where the frame was not observed or an outlier: the bounds then
-      come from the lengths, the rules and ``--angle-change`` alone);
+      (``observed`` 1 where the frame saw both bones of the angle and was no outlier;
+      elsewhere the bounds come from the lengths, the rules and ``--angle-change``);
     * ``hypotheses.csv``: ``frame,chain,observed,count,patterns`` (space-separated);
     * ``lengths.png`` (the length bounds given the frames so far) and ``angles.png``.
 
@@ -930,7 +931,7 @@ def write_lift(
         [
             int(f),
             c.name,
-            int(c.observed[t] and not c.outliers[t]),
+            int(c.bones_observed[t, i] and c.bones_observed[t, i + 1] and not c.outliers[t]),
             f"theta{i + 2}",
             c.joints[i + 1],
             _num(lo),

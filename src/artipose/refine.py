@@ -274,6 +274,8 @@ def run_setmember(
     points = _check_points(points, problem.model)
     frames = _frame_numbers(points, frames)
     region = setmember.initial_region(problem, lower, upper, orientation, config)
+    root = 1 if problem.model.root == "fixed" else 0  # a fixed root's point is not used
+    observed = np.isfinite(points[:, root:]).any(axis=(1, 2))
     first = setmember.update_regions(problem, region, points[0], config)
     rejected = [not first]  # rule 3 at frame 0 too: the initial region is kept
     regions = first or [region]
@@ -285,7 +287,8 @@ def run_setmember(
         return state
 
     out = _loop(step, regions, points, frames, progress, "ellipsoid")
-    return SetMemberTrack(problem, frames, out, np.array(rejected, dtype=bool))
+    # a frame with nothing observed is not rejected (the constraints alone emptied it)
+    return SetMemberTrack(problem, frames, out, np.array(rejected, dtype=bool) & observed)
 
 
 def run_ekf(

@@ -911,14 +911,14 @@ def truth_size_mismatch(
 def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
     """Why no frame of ``track`` has a hypothesis, in a few words: the commonest status and
     note of its frames (``'12 of 12 frames: no hand, the silhouette fills the frame ...'``),
-    with a word on ``--mask`` where the masks fill the frame (every nonzero pixel is hand,
+    with a word on ``--mask`` where the masks fill the frame (a nonzero pixel is hand,
     so an image that is not a mask becomes one white frame). None when a frame has one."""
     if not track.frames or any(fr.hypotheses for fr in track.frames):
         return None
     (status, note), n = Counter((fr.status, fr.note) for fr in track.frames).most_common(1)[0]
     text = f"{n} of {len(track.frames)} frames: {status}" + (f", {note}" if note else "")
     if as_mask and note.startswith(FILLS_FRAME):
-        text += "; --mask takes every nonzero pixel as hand: are these images masks?"
+        text += "; --mask takes a nonzero pixel as hand: are these images masks?"
     return text
 
 

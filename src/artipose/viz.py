@@ -28,7 +28,7 @@ def _label(name: str) -> str:
     if name in ("u0", "v0"):
         return rf"${name[0]}_0$ [px]"
     if name.startswith("omega_"):
-        return rf"$\omega_{name[6:]}$ [rad]"
+        return rf"$\omega_{{{name[6:]}}}$ [rad]"
     if name.startswith("dtheta"):
         return rf"$\dot\theta_{{{name[6:]}}}$ [rad/frame]"
     return name
