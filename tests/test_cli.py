@@ -228,6 +228,44 @@ def test_refine_with_only_the_fixed_roots_rows_says_it_learnt_nothing(short, tmp
     assert "unbounded" in printed  # theta1 has no rule: with nothing seen the predictions open it
 
 
+@pytest.mark.parametrize("example", ["chain3", "arm3d"])
+def test_refine_truth_is_checked_and_drawn(tmp_path, capsys, example):
+    """--truth: the summary counts the frames whose regions hold the true state (every one
+    on the examples, whose bounds hold), and a truth moved out of the bounds is caught."""
+    d = ROOT / "examples" / example
+    args = ["refine", str(d / "model.toml"), str(d / "observations.csv"), "--method"]
+    out = tmp_path / "ok"
+    assert main([*args, "ellipsoid", "--truth", str(d / "truth.csv"), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    t = summary["truth"]
+    assert t["frames"] == summary["frames"] and t["contained"] == t["frames"]
+    assert f"truth: the regions hold it in {t['frames']} of {t['frames']} frames" in printed
+    rows = (d / "truth.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    r1 = header.index("r1")
+    moved = [rows[0]]
+    for row in rows[1:]:
+        cells = row.split(",")
+        if cells[0] in ("3", "4"):
+            cells[r1] = str(float(cells[r1]) + 500.0)  # far outside every length bound
+        moved.append(",".join(cells))
+    bad = tmp_path / "moved.csv"
+    bad.write_text("\n".join(moved) + "\n")
+    out = tmp_path / "moved"
+    assert main([*args, "ellipsoid", "--truth", str(bad), "--out", str(out), "--quiet"]) == 0
+    t = json.loads((out / "summary.json").read_text())["truth"]
+    assert t["not_contained_frames"] == [3, 4] and t["contained"] == t["frames"] - 2
+    out = tmp_path / "ekf"  # the EKF draws it
+    assert main([*args, "ekf", "--truth", str(d / "truth.csv"), "--out", str(out), "--quiet"]) == 0
+    assert (out / "ekf.png").read_bytes()[:8] == PNG
+    wrong = tmp_path / "wrong.csv"
+    wrong.write_text("frame,theta9\n0,1\n")
+    assert main([*args, "ellipsoid", "--truth", str(wrong), "--out", str(tmp_path / "x")]) == 2
+    assert "wrong.csv:1: unexpected column(s) 'theta9'" in one_line_error(capsys)
+    assert not (tmp_path / "x").exists()
+
+
 def test_refine_chain_cut_keeps_the_truth_and_is_recorded(tmp_path, capsys):
     """--chain-cut: the final length bounds still hold the truth, the setting is in
     estimate.json, and it is refused with the EKF."""

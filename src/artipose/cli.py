@@ -184,7 +184,7 @@ def _named(names: Sequence[str], values: NDArray[np.float64]) -> dict[str, float
 
 def _refine(args: argparse.Namespace) -> int:
     from .chain import ChainModel
-    from .modelfile import load_model, load_observations
+    from .modelfile import load_model, load_observations, load_truth
 
     method = args.method
     if method == "ekf" and args.criterion is not None:
@@ -196,15 +196,16 @@ def _refine(args: argparse.Namespace) -> int:
     model_path, obs_path = os.fspath(args.model), os.fspath(args.observations)
     spec = load_model(model_path)  # the model first: its errors come before the data's
     obs = load_observations(obs_path, spec)
+    truth = None if args.truth is None else load_truth(args.truth, spec, obs.frames)
     if args.chain_cut and spec.space != "2d":
         raise CLIError(f'{model_path}: --chain-cut applies to 2d chains only (space = "2d")')
     out = _check_out(args.out)
     model = ChainModel(spec.links, spec.space, spec.root, spec.root_position)
     header = {"model": model_path, "observations": obs_path, "method": method}
     if method == "ellipsoid":
-        estimate, summary, figures = _refine_ellipsoid(args, spec, model, obs)
+        estimate, summary, figures = _refine_ellipsoid(args, spec, model, obs, truth)
     else:
-        estimate, summary, figures = _refine_ekf(args, spec, model, obs)
+        estimate, summary, figures = _refine_ekf(args, spec, model, obs, truth)
     estimate = header | {k: v for k, v in estimate.items() if k != "method"}
     summary = header | summary
 
@@ -226,7 +227,30 @@ def _refine(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _refine_ellipsoid(args, spec, model, obs):
+def _truth_rows(
+    truth: NDArray[np.float64] | None, state: Sequence[str], names: Sequence[str], model
+) -> NDArray[np.float64] | None:
+    """The truth (T, n) over the ``state`` names as the plotted ``names`` (T, k): the
+    state's values, the cumulative angles. NaN for what the estimates give relative to
+    their own orientation: ``omega_*`` and, in 3d, ``theta1`` and ``theta_star*`` (they
+    turn with the plane's recentred orientation; :meth:`SetMemberTrack.contains`
+    re-expresses the truth for each region instead)."""
+    if truth is None:
+        return None
+    column = {n: truth[:, j] for j, n in enumerate(state)}
+    out = np.full((truth.shape[0], len(names)), np.nan)
+    for k, name in enumerate(names):
+        turns = model.space == "3d" and (name == "theta1" or name.startswith("theta_star"))
+        if turns or name.startswith("omega_"):
+            continue
+        if name.startswith("theta_star"):
+            out[:, k] = sum(column[f"theta{i}"] for i in range(1, int(name[10:]) + 1))
+        elif name in column:
+            out[:, k] = column[name]
+    return out
+
+
+def _refine_ellipsoid(args, spec, model, obs, truth=None):
     from . import setmember
     from .refine import run_setmember
     from .setmember import ChainProblem, SetMemberConfig
@@ -286,6 +310,15 @@ def _refine_ellipsoid(args, spec, model, obs):
         "observed_frames": int(observed.sum()),
         "rejected_frames": [int(f) for f in track.rejected_frames],
     }
+    if truth is not None:  # which frames' regions hold the true state
+        known = np.isfinite(truth).all(axis=1)
+        held = track.contains(np.where(known[:, None], truth, 0.0)) & known
+        summary["truth"] = {
+            "file": os.fspath(args.truth),
+            "frames": int(known.sum()),
+            "contained": int(held.sum()),
+            "not_contained_frames": [int(f) for f in track.frames[known & ~held]],
+        }
 
     pick = _plot_order(names, model.links)
     idx = [names.index(s) for s in pick]
@@ -300,6 +333,7 @@ def _refine_ellipsoid(args, spec, model, obs):
             pick,
             lo[:, idx],
             hi[:, idx],
+            _truth_rows(truth, model.layout(False).names, pick, model),
             per_region=per_region,
             title=f"guided ellipsoids: {Path(obs.path).name}",
         )
@@ -315,7 +349,7 @@ def _refine_ellipsoid(args, spec, model, obs):
     return estimate, summary, figures
 
 
-def _refine_ekf(args, spec, model, obs):
+def _refine_ekf(args, spec, model, obs, truth=None):
     from . import ekf
     from .refine import run_ekf
 
@@ -394,6 +428,7 @@ def _refine_ekf(args, spec, model, obs):
             pick,
             mean_t[:, idx],
             std_t[:, idx],
+            _truth_rows(truth, model.layout(False).names, pick, model),
             title=f"EKF, best hypothesis: {Path(obs.path).name}",
         )
 
@@ -424,6 +459,14 @@ def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
             note = "  (a turn or wider: unbounded)" if turn else ""
             print(f"  {s:<12} [{lo + 0.0:.4g}, {hi + 0.0:.4g}]{note}")  # + 0.0: no "-0"
         rejected = summary["rejected_frames"]
+        if "truth" in summary:
+            t = summary["truth"]
+            missed = t["not_contained_frames"]
+            shown = ", ".join(map(str, missed[:10])) + (", ..." if len(missed) > 10 else "")
+            print(
+                f"truth: the regions hold it in {t['contained']} of {t['frames']} frames"
+                + (f" (not in frames {shown})" if missed else "")
+            )
         if summary["observed_frames"] == 0:
             print(
                 "note: no frame observes a joint other than the fixed root (its rows are "
@@ -885,6 +928,13 @@ def _parser() -> argparse.ArgumentParser:
         choices=("trace", "det"),
         default=None,
         help="ellipsoid only: fuse slabs by minimum trace (default) or determinant",
+    )
+    refine.add_argument(
+        "--truth",
+        metavar="TRUTH.csv",
+        default=None,
+        help="the true state per frame (header frame and every parameter name): drawn in "
+        "the figures, and the ellipsoid's summary says in which frames the regions hold it",
     )
     refine.add_argument(
         "--chain-cut",

@@ -55,7 +55,14 @@ from numpy.typing import NDArray
 
 from .constraints import LinearConstraints, evaluate_constant, is_feasible, parse_rules
 
-__all__ = ["InputError", "ModelSpec", "Observations", "load_model", "load_observations"]
+__all__ = [
+    "InputError",
+    "ModelSpec",
+    "Observations",
+    "load_model",
+    "load_observations",
+    "load_truth",
+]
 
 
 class InputError(ValueError):
@@ -658,3 +665,56 @@ def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observat
     for (frame, joint), value in values.items():
         points[index[frame], joint] = value
     return Observations(path=p, frames=frames, points=points)
+
+
+def load_truth(
+    path: str | os.PathLike[str], spec: ModelSpec, frames: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """Read a ``TRUTH.csv`` for a model: header ``frame`` and every parameter name of the
+    model (:meth:`ModelSpec.parameter_names`, any order), one row per frame with the true
+    state (rad, px; ``omega_*`` the absolute rotation vector).
+
+    Returns (T, n) the truth at each of ``frames`` (T,), NaN rows where the file has
+    none. Raises :class:`InputError` (one line, ``PATH:LINE: ...``) for a bad file.
+    """
+    p = os.fspath(path)
+    text = _read_text(p)
+    names = spec.parameter_names()
+    expected = ("frame", *names)
+    header: list[str] | None = None
+    rows: dict[int, tuple[float, ...]] = {}
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        stripped = raw.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        try:
+            fields = next(csv.reader([raw], strict=True))
+        except csv.Error as err:
+            raise InputError(f"{p}:{lineno}: invalid CSV ({err})") from None
+        if header is None:
+            header = _parse_header(p, lineno, fields, expected)
+            continue
+        if len(fields) != len(header):
+            raise InputError(
+                f"{p}:{lineno}: expected {len(header)} fields ({','.join(header)}), "
+                f"got {len(fields)}"
+            )
+        cell = dict(zip(header, fields, strict=True))
+        frame_text = cell["frame"].strip()
+        if not _INT.match(frame_text) or int(frame_text) > _INT64_MAX:
+            raise InputError(
+                f"{p}:{lineno}: frame must be a non-negative integer, got {frame_text!r}"
+            )
+        frame = int(frame_text)
+        if frame in rows:
+            raise InputError(f"{p}:{lineno}: frame {frame} appears twice")
+        rows[frame] = tuple(_coordinate(p, lineno, n, cell[n]) for n in names)
+    if header is None:
+        raise InputError(f"{p}: empty file (expected the header {','.join(expected)})")
+    out = np.full((len(frames), len(names)), np.nan)
+    for t, f in enumerate(frames):
+        if int(f) in rows:
+            out[t] = rows[int(f)]
+    if not np.isfinite(out).all(axis=1).any():
+        raise InputError(f"{p}: no row for any frame of the observations")
+    return out
