@@ -215,3 +215,35 @@ def test_known_joints_needs_a_positive_noise_and_real_joints():
         refine_known_joints(seq.shape, seq.poses, init, 0.0, np.random.default_rng(0))
     with pytest.raises(ValueError, match="joints must be among"):
         refine_known_joints(seq.shape, seq.poses, init, 1.0, np.random.default_rng(0), (0, 4))
+
+
+def test_an_observation_no_region_fits_is_rejected_and_counted(monkeypatch):
+    """A protrusion end moved five palm lengths away at one frame: no region of that
+    finger fits it, so the frame's observations are left out (rule 3), counted in
+    ``FingerTrack.rejected``, and the truth stays in the regions; the other fingers and
+    frames are not rejected."""
+    from dataclasses import replace as dc_replace
+
+    from artipose import handrefine
+
+    seq = make_hand_sequence("finger-bend", 0, frames=8)
+    track = _known_track(seq, range(seq.frames))
+    original = handrefine.finger_observations
+    calls = []
+
+    def moved(shape, pose, frame, assignment, config):
+        obs = original(shape, pose, frame, assignment, config)
+        calls.append(frame.index)
+        if frame.index == 5 and obs[1].joint:
+            pts = obs[1].points.copy()
+            pts[obs[1].joint] += 5.0 * shape.palm_length
+            obs[1] = dc_replace(obs[1], points=pts, lines=obs[1].lines[:2])
+        return obs
+
+    monkeypatch.setattr(handrefine, "finger_observations", moved)
+    ref = refine_hand(track)
+    assert 5 in calls and track.frames[5].hypotheses[0].assignment[1] >= 0
+    rejected = np.array([ft.rejected for ft in ref.fingers])
+    assert rejected[1, 5] and rejected.sum() == 1
+    for k in range(seq.frames):
+        assert contains_truth(ref.fingers[1], k, seq.shape, seq.poses[k], 1)
