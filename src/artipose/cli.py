@@ -278,10 +278,7 @@ def _refine_ellipsoid(args, spec, model, obs, truth=None):
         problem, lower, upper, obs.points, frames=obs.frames, config=config, progress=not args.quiet
     )
     elapsed = time.perf_counter() - t0
-    first = 1 if model.root == "fixed" else 0  # a fixed root's rows are not observations
-    seen = np.isfinite(np.asarray(obs.points, float)[:, first:])
-    observed = seen.any(axis=-1).any(axis=-1)  # a coordinate counts on its own
-    rejected = track.rejected
+    observed, rejected = track.observed, track.rejected
     if observed.any() and rejected[observed].all():
         raise CLIError(
             f"{obs.path}: no frame is consistent with the model: every observed frame "
@@ -445,6 +442,11 @@ def _refine_ekf(args, spec, model, obs, truth=None):
     return estimate, summary, figures
 
 
+def _first_frames(frames: Sequence[int], most: int = 10) -> str:
+    """``'3, 7, 9'``, or the first ``most`` of them and ``', ...'``."""
+    return ", ".join(map(str, frames[:most])) + (", ..." if len(frames) > most else "")
+
+
 def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
     method = summary["method"]
     span = f"{summary['first_frame']}..{summary['last_frame']}"
@@ -462,10 +464,9 @@ def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
         if "truth" in summary:
             t = summary["truth"]
             missed = t["not_contained_frames"]
-            shown = ", ".join(map(str, missed[:10])) + (", ..." if len(missed) > 10 else "")
             print(
                 f"truth: the regions hold it in {t['contained']} of {t['frames']} frames"
-                + (f" (not in frames {shown})" if missed else "")
+                + (f" (not in frames {_first_frames(missed)})" if missed else "")
             )
         if summary["observed_frames"] == 0:
             print(
@@ -473,10 +474,10 @@ def _print_refine_summary(summary: dict, out: Path, written: list[str]) -> None:
                 "ignored): the bounds are the initial ones, widened by the motion bounds"
             )
         if rejected:
-            shown = ", ".join(map(str, rejected[:10])) + (", ..." if len(rejected) > 10 else "")
             print(
                 f"note: {len(rejected)} of {summary['observed_frames']} observed frames were "
-                f"rejected as outliers, their observations left out (rule 3): frames {shown}; "
+                "rejected as outliers, their observations left out (rule 3): frames "
+                f"{_first_frames(rejected)}; "
                 "the bounds hold only if the model's bounds do (observation_bound, the "
                 "motion bounds, the constraints)"
             )
@@ -747,7 +748,7 @@ def _max_length(text: str) -> tuple[str | None, float]:
 
 def _lift(args: argparse.Namespace) -> int:
     from .keypoints import read_keypoints
-    from .lift import LiftConfig, lift, write_lift
+    from .lift import LiftConfig, lift, unknown_chain, write_lift
     from .modelfile import InputError
     from .skeletons import get_skeleton, load_constraints
 
@@ -755,13 +756,10 @@ def _lift(args: argparse.Namespace) -> int:
         skeleton = get_skeleton(args.skeleton)
     except ValueError as err:
         raise CLIError(str(err)) from None
-    names = [c.name for c in skeleton.chains]
-    for name, _ in args.max_length:
-        if name is not None and name not in names:
-            raise CLIError(
-                f"--max-length {name}=...: no chain {name!r} in the {skeleton.name} "
-                f"skeleton (its chains: {', '.join(names)})"
-            )
+    for name, _ in args.max_length:  # before the data is read
+        problem = None if name is None else unknown_chain(skeleton, name)
+        if problem:
+            raise CLIError(f"--max-length {name}=...: {problem}")
     rules = load_constraints(skeleton, args.constraints)  # the constraints first, then the data
     part = "body" if skeleton.name == "body" else f"{args.hand}_hand"
     keypoints = read_keypoints(

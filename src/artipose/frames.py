@@ -267,7 +267,8 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
     if as_mask:
         nz = arr != 0
         top = float(arr.max()) if arr.size else 0.0
-        if top > 0 and len(np.unique(arr)) > _LABEL_LEVELS:
+        dim = np.count_nonzero(nz & (arr <= 0.5 * top))  # where half the top reads otherwise
+        if top > 0 and dim and len(np.unique(arr)) > _LABEL_LEVELS:
             # a mask stored lossily: its levels crowd near 0 and near its top, the edges'
             # ringing between; a label image's levels fill the range
             between = np.count_nonzero((arr > 0.1 * top) & (arr < 0.9 * top))

@@ -84,6 +84,7 @@ __all__ = [
     "LiftResult",
     "lift_chain",
     "lift",
+    "unknown_chain",
     "depth_patterns",
     "result_json",
     "write_lift",
@@ -603,16 +604,14 @@ def lift_chain(
             nlo = np.maximum(lo, np.sqrt(bones.sq_lo[t])[None, :])
             good = np.all(nlo <= hi, axis=1)
             good[good] = _consistent(bones, nlo[good], hi[good], np.array([t]), r, config.chunk)
+            kept = None
             if good.any():
                 # boxes that each fit every frame alone may have no part that fits them
                 # all together: then the frame is an outlier too
-                nlo, nhi = _refine(
-                    bones, nlo[good], hi[good], np.array([*seen, t]), r, config, floor
-                )
-                good = np.ones(nlo.shape[0], dtype=bool)  # the boxes left, if any
-            if good.any():
+                kept = _refine(bones, nlo[good], hi[good], np.array([*seen, t]), r, config, floor)
+            if kept is not None and kept[0].shape[0]:
                 seen.append(t)
-                lo, hi = nlo, nhi  # nhi is bound: good.any() needs the branch above
+                lo, hi = kept
             else:
                 outliers[t] = True  # nothing consistent: keep the boxes, skip the frame
         running[t, :, 0] = lo.min(axis=0)
@@ -727,6 +726,14 @@ def _propagate_motion(angles: NDArray[np.float64], delta: float) -> NDArray[np.f
 # ------------------------------------------------------------------------------ skeletons
 
 
+def unknown_chain(skeleton: Skeleton, name: str) -> str | None:
+    """Why ``name`` is no chain of ``skeleton`` (naming its chains), or None if it is one."""
+    names = [c.name for c in skeleton.chains]
+    if name in names:
+        return None
+    return f"no chain {name!r} in the {skeleton.name} skeleton (its chains: {', '.join(names)})"
+
+
 def lift(
     keypoints: Keypoints,
     skeleton: str | Skeleton,
@@ -763,12 +770,10 @@ def lift(
         raise ValueError("no keypoint is observed in any frame (all missing or NaN)")
     limit = config.max_length if config.max_length is not None else _extent(keypoints.points)
     per_chain = dict(config.chain_max_length)
-    unknown = [n for n in per_chain if n not in {c.name for c in sk.chains}]
-    if unknown:
-        raise ValueError(
-            f"no chain {unknown[0]!r} in the {sk.name} skeleton (its chains: "
-            f"{', '.join(c.name for c in sk.chains)})"
-        )
+    for name in per_chain:
+        problem = unknown_chain(sk, name)
+        if problem:
+            raise ValueError(problem)
     chains = []
     span = int(keypoints.frames[-1] - keypoints.frames[0] + 1)
     # one bar over every chain's frames: nested bars move the cursor

@@ -47,6 +47,7 @@ import math
 import os
 import re
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -584,35 +585,13 @@ def _coordinate(path: str, line: int, name: str, cell: str) -> float:
     return value
 
 
-def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observations:
-    """Read and check an ``OBSERVATIONS.csv`` for a model.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The file; header ``frame,joint,u`` (2d) or ``frame,joint,u,v`` (3d).
-    spec : ModelSpec
-        The model (number of links and space).
-
-    Returns
-    -------
-    Observations
-        `frames` of shape (T,), `points` of shape (T, links + 1, d) in px, NaN where a
-        joint has no row or an empty / ``nan`` cell.
-
-    Raises
-    ------
-    InputError
-        One line ``PATH:LINE: what is wrong`` (or ``PATH: ...`` for the whole file).
-    """
-    p = os.fspath(path)
-    text = _read_text(p)
-    coords = ("u",) if spec.space == "2d" else ("u", "v")
-    expected = ("frame", "joint", *coords)
+def _csv_rows(p: str, expected: tuple[str, ...]) -> Iterator[tuple[int, dict[str, str], int]]:
+    """The data rows of the CSV file ``p`` whose header holds the columns ``expected`` (any
+    order): ``(line number, cells by column, frame)``, blank and ``#`` lines skipped.
+    InputError (one line, ``PATH:LINE: ...``) for a bad header, a row of the wrong width,
+    a frame that is not a non-negative integer, or a file without a header."""
     header: list[str] | None = None
-    first_line: dict[tuple[int, int], int] = {}
-    values: dict[tuple[int, int], tuple[float, ...]] = {}
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+    for lineno, raw in enumerate(_read_text(p).splitlines(), start=1):
         stripped = raw.strip()
         if not stripped or stripped.startswith("#"):
             continue
@@ -638,10 +617,42 @@ def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observat
             raise InputError(
                 f"{p}:{lineno}: frame must be a non-negative integer, got {frame_text!r}"
             )
+        yield lineno, cell, int(frame_text)
+    if header is None:
+        raise InputError(f"{p}: empty file (expected the header {','.join(expected)})")
+
+
+def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observations:
+    """Read and check an ``OBSERVATIONS.csv`` for a model.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; header ``frame,joint,u`` (2d) or ``frame,joint,u,v`` (3d).
+    spec : ModelSpec
+        The model (number of links and space).
+
+    Returns
+    -------
+    Observations
+        `frames` of shape (T,), `points` of shape (T, links + 1, d) in px, NaN where a
+        joint has no row or an empty / ``nan`` cell.
+
+    Raises
+    ------
+    InputError
+        One line ``PATH:LINE: what is wrong`` (or ``PATH: ...`` for the whole file).
+    """
+    p = os.fspath(path)
+    coords = ("u",) if spec.space == "2d" else ("u", "v")
+    expected = ("frame", "joint", *coords)
+    first_line: dict[tuple[int, int], int] = {}
+    values: dict[tuple[int, int], tuple[float, ...]] = {}
+    for lineno, cell, frame in _csv_rows(p, expected):
         joint_text = cell["joint"].strip()
         if not re.match(r"^[+-]?[0-9]+$", joint_text):
             raise InputError(f"{p}:{lineno}: joint is not an integer: {joint_text!r}")
-        frame, joint = int(frame_text), int(joint_text)
+        joint = int(joint_text)
         if not 0 <= joint <= spec.links:
             raise InputError(f"{p}:{lineno}: joint {joint} out of range 0..{spec.links}")
         key = (frame, joint)
@@ -652,8 +663,6 @@ def load_observations(path: str | os.PathLike[str], spec: ModelSpec) -> Observat
             )
         first_line[key] = lineno
         values[key] = tuple(_coordinate(p, lineno, c, cell[c]) for c in coords)
-    if header is None:
-        raise InputError(f"{p}: empty file (expected the header {','.join(expected)})")
     if not values:
         raise InputError(f"{p}: no observation rows")
     frames = np.array(sorted({f for f, _ in values}), dtype=np.int64)
@@ -678,39 +687,12 @@ def load_truth(
     none. Raises :class:`InputError` (one line, ``PATH:LINE: ...``) for a bad file.
     """
     p = os.fspath(path)
-    text = _read_text(p)
     names = spec.parameter_names()
-    expected = ("frame", *names)
-    header: list[str] | None = None
     rows: dict[int, tuple[float, ...]] = {}
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        stripped = raw.strip()
-        if not stripped or stripped.startswith("#"):
-            continue
-        try:
-            fields = next(csv.reader([raw], strict=True))
-        except csv.Error as err:
-            raise InputError(f"{p}:{lineno}: invalid CSV ({err})") from None
-        if header is None:
-            header = _parse_header(p, lineno, fields, expected)
-            continue
-        if len(fields) != len(header):
-            raise InputError(
-                f"{p}:{lineno}: expected {len(header)} fields ({','.join(header)}), "
-                f"got {len(fields)}"
-            )
-        cell = dict(zip(header, fields, strict=True))
-        frame_text = cell["frame"].strip()
-        if not _INT.match(frame_text) or int(frame_text) > _INT64_MAX:
-            raise InputError(
-                f"{p}:{lineno}: frame must be a non-negative integer, got {frame_text!r}"
-            )
-        frame = int(frame_text)
+    for lineno, cell, frame in _csv_rows(p, ("frame", *names)):
         if frame in rows:
             raise InputError(f"{p}:{lineno}: frame {frame} appears twice")
         rows[frame] = tuple(_coordinate(p, lineno, n, cell[n]) for n in names)
-    if header is None:
-        raise InputError(f"{p}: empty file (expected the header {','.join(expected)})")
     out = np.full((len(frames), len(names)), np.nan)
     for t, f in enumerate(frames):
         if int(f) in rows:

@@ -41,12 +41,15 @@ class SetMemberTrack:
     regions : list of lists of Region, one list per frame
     rejected : (T,) bool array or None
         Frames whose observations were rejected as outliers (:attr:`rejected_frames`).
+    observed : (T,) bool array or None
+        Frames that observed a coordinate (a fixed root's point is not one).
     """
 
     problem: ChainProblem
     frames: NDArray[np.int64]
     regions: list[list[Region]]
     rejected: NDArray[np.bool_] | None = None
+    observed: NDArray[np.bool_] | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -288,7 +291,7 @@ def run_setmember(
 
     out = _loop(step, regions, points, frames, progress, "ellipsoid")
     # a frame with nothing observed is not rejected (the constraints alone emptied it)
-    return SetMemberTrack(problem, frames, out, np.array(rejected, dtype=bool) & observed)
+    return SetMemberTrack(problem, frames, out, np.array(rejected, dtype=bool) & observed, observed)
 
 
 def run_ekf(
