@@ -198,6 +198,51 @@ def test_coco_results_list_and_person(tmp_path):
     assert kp.crowded == 1  # image 4 held two people to choose from
 
 
+def test_coco_track_id_follows_one_person_whatever_the_file_order(tmp_path):
+    """A tracker's output lists its people in any order per image: track_id picks the same
+    person in every image, an image without that track is a missing frame, and a file or
+    id with no such track is refused in one line."""
+    rng = np.random.default_rng(5)
+    a, b = random_points(rng, 3, 17), random_points(rng, 3, 17) + 100
+
+    def ann(t, pts, track):
+        return {
+            "image_id": t,
+            "track_id": track,
+            "keypoints": [v for u, w in pts for v in (u, w, 2)],
+        }
+
+    anns = [ann(0, a[0], 7), ann(0, b[0], "8"), ann(1, b[1], 8), ann(1, a[1], 7), ann(2, b[2], 8)]
+    path = write(
+        tmp_path, "tracked.json", {"images": [{"id": t} for t in range(3)], "annotations": anns}
+    )
+    by_place = read_keypoints(path)  # the first of each image: a, then b, then b
+    np.testing.assert_allclose(by_place.points[1], b[1])
+    seven = read_keypoints(path, track_id=7)
+    np.testing.assert_array_equal(seven.frames, [0, 1])
+    np.testing.assert_allclose(seven.points, a[:2])
+    assert seven.crowded == 0
+    eight = read_keypoints(path, track_id="8")  # ids compared as text
+    np.testing.assert_allclose(eight.points, b)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, track_id=9)
+    assert "no annotation has track_id 9 (the file has 7, 8)" in one_line(err, path)
+    with pytest.raises(ValueError, match="not both"):
+        read_keypoints(path, track_id=7, person=1)
+    for x in anns:
+        del x["track_id"]
+    path = write(tmp_path, "untracked.json", anns)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, track_id=7)
+    assert "no annotation has a 'track_id'" in one_line(err, path)
+    anns[1]["image_id"] = 0
+    anns[0]["track_id"] = anns[1]["track_id"] = 3
+    path = write(tmp_path, "twice.json", anns)
+    with pytest.raises(InputError) as err:
+        read_keypoints(path, track_id=3)
+    assert "image 0 has 2 annotations of track_id 3" in one_line(err, path)
+
+
 def test_coco_people_without_keypoints_are_not_counted_and_ids_match_as_text(tmp_path):
     """An annotation with num_keypoints 0 (or a crowd) is no person for --person; image ids
     written as text match image_ids written as numbers."""

@@ -588,6 +588,41 @@ def test_lift_person_and_angle_change_on_the_command_line(tmp_path, capsys):
     assert "outlier" not in out
 
 
+def test_lift_track_id_on_the_command_line(tmp_path, capsys):
+    """--track-id follows one person of a tracker's output whose people change places in
+    the file: the bounds hold that person's lengths (taken by place, image 3's other
+    person, 1.5 times larger, would push the lower bounds past them); with --person too,
+    a one-line error."""
+    T, bound = 8, 1.0
+    rng = np.random.default_rng(9)
+    small, _ = body_sequence(T, 6)
+    big, _ = body_sequence(T, 7)
+    big = 1.5 * big
+    anns = []
+    for t in range(T):
+        people = [(small, 1), (big, 2)]
+        for kp, track in people[:: -1 if t == 3 else 1]:  # image 3 lists the other first
+            pts = kp[t, :, :2] + rng.uniform(-0.999 * bound, 0.999 * bound, (17, 2))
+            flat = [v for u, w in pts for v in (float(u), float(w), 2)]
+            anns.append({"image_id": t, "track_id": track, "keypoints": flat})
+    path = tmp_path / "tracked.json"
+    path.write_text(json.dumps({"images": [{"id": t} for t in range(T)], "annotations": anns}))
+    args = ["lift", str(path), "--skeleton", "body", "--noise", "1", "--quiet"]
+    assert main([*args, "--track-id", "1", "--out", str(tmp_path / "a")]) == 0
+    a = json.loads((tmp_path / "a" / "lift.json").read_text())
+    sk = SKELETONS["body"]
+    for ca in a["chains"]:
+        idx = list(sk.indices("coco", next(ch for ch in sk.chains if ch.name == ca["name"])))
+        true_len = np.linalg.norm(np.diff(small[0, idx], axis=0), axis=-1)
+        for bone, r in zip(ca["bones"], true_len, strict=True):
+            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (ca["name"], bone, r)
+    capsys.readouterr()
+    assert main([*args, "--track-id", "1", "--person", "1", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "artipose: error: give --person or --track-id, not both"
+    assert not (tmp_path / "b").exists()
+
+
 def test_max_length_per_chain(tmp_path, capsys):
     """--max-length CHAIN=PX bounds one chain's bones, the plain value the others; the
     limbs' upper bounds come down to it and still hold the truth."""

@@ -756,6 +756,8 @@ def _lift(args: argparse.Namespace) -> int:
         skeleton = get_skeleton(args.skeleton)
     except ValueError as err:
         raise CLIError(str(err)) from None
+    if args.track_id is not None and args.person:
+        raise CLIError("give --person or --track-id, not both")
     for name, _ in args.max_length:  # before the data is read
         problem = None if name is None else unknown_chain(skeleton, name)
         if problem:
@@ -768,6 +770,7 @@ def _lift(args: argparse.Namespace) -> int:
         part=part,
         person=args.person,
         min_confidence=args.min_confidence,
+        track_id=args.track_id,
     )
     try:
         skeleton.layout_for(keypoints.count)
@@ -1101,6 +1104,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="N",
         help="which detection where a frame has several, in file order, counting from 0 "
         "(MediaPipe hands with handedness labels: among those of --hand; default 0)",
+    )
+    lift.add_argument(
+        "--track-id",
+        default=None,
+        metavar="ID",
+        help="COCO formats from a tracker (PoseTrack and the like): the annotations with "
+        "this track_id, one person followed from frame to frame, instead of --person",
     )
     lift.add_argument(
         "--max-boxes",

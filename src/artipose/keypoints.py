@@ -38,7 +38,9 @@ Formats
     the detector's score in the third place). A bare list of annotations (the COCO
     results format) is read too: frames are the integer ``image_id`` values. Several
     annotations on one image: the ``person``-th in file order, crowd annotations
-    (``iscrowd``) and people with ``num_keypoints`` 0 not counted. Image ids and
+    (``iscrowd``) and people with ``num_keypoints`` 0 not counted; or, in a tracker's
+    output (PoseTrack and the like), the annotation whose ``track_id`` is ``track_id``
+    (an image without it is a missing frame), which follows one person. Image ids and
     ``image_id`` values that differ only as text and number (``"7"`` and ``7``) match.
 ``coco-wholebody``
     COCO with ``lefthand_kpts`` / ``righthand_kpts`` (21 points each) beside the 17 body
@@ -486,7 +488,13 @@ def _annotation_points(
 
 
 def _read_coco(
-    path: str, data: Any, fmt: str, part: str, person: int, min_conf: float
+    path: str,
+    data: Any,
+    fmt: str,
+    part: str,
+    person: int,
+    min_conf: float,
+    track_id: int | str | None = None,
 ) -> Keypoints:
     if isinstance(data, dict):
         anns, images = data.get("annotations"), data.get("images")
@@ -506,6 +514,8 @@ def _read_coco(
         if ann.get("iscrowd") or (fmt == "coco" and ann.get("num_keypoints") == 0):
             continue  # a crowd region, or a person with no keypoint labelled
         by_image.setdefault(ann["image_id"], []).append(ann)
+    if track_id is not None:
+        by_image = _one_track(path, by_image, track_id)
     if images is not None:
         if not isinstance(images, list) or not all(
             isinstance(im, dict) and "id" in im for im in images
@@ -547,6 +557,33 @@ def _read_coco(
     return _stack(path, fmt, rows, min_conf, crowded)
 
 
+def _one_track(
+    path: str, by_image: dict[Any, list[dict]], track_id: int | str
+) -> dict[Any, list[dict]]:
+    """Per image the annotations of track ``track_id`` (at most one; ids compared as
+    text, so that ``3`` and ``"3"`` are one track)."""
+    tracks = {str(a["track_id"]) for found in by_image.values() for a in found if "track_id" in a}
+    if not tracks:
+        raise InputError(
+            f"{path}: no annotation has a 'track_id' (a tracker's output, such as PoseTrack's, "
+            "has one); use --person instead"
+        )
+    want = str(track_id)
+    if want not in tracks:
+        known = sorted(tracks, key=lambda t: (len(t), t))
+        shown = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
+        raise InputError(f"{path}: no annotation has track_id {want} (the file has {shown})")
+    picked: dict[Any, list[dict]] = {}
+    for image_id, found in by_image.items():
+        mine = [a for a in found if str(a.get("track_id")) == want]
+        if len(mine) > 1:
+            raise InputError(
+                f"{path}: image {image_id!r} has {len(mine)} annotations of track_id {want}"
+            )
+        picked[image_id] = mine
+    return picked
+
+
 # ------------------------------------------------------------------------------ entry point
 
 
@@ -557,6 +594,7 @@ def read_keypoints(
     part: str = "body",
     person: int = 0,
     min_confidence: float = 0.0,
+    track_id: int | str | None = None,
 ) -> Keypoints:
     """Read a keypoint file (see the module docstring for the formats).
 
@@ -569,6 +607,9 @@ def read_keypoints(
     person : which detection to take where a frame has several (0: the first; among the
         hands labelled ``part`` where a MediaPipe frame labels them).
     min_confidence : points with a lower confidence become unobserved (NaN).
+    track_id : COCO formats: take the annotation with this ``track_id`` in every image
+        instead of the ``person``-th (a tracker's output; an image without the track is
+        a frame with no detection). ``None``: by ``person``.
 
     Raises
     ------
@@ -582,13 +623,17 @@ def read_keypoints(
         raise ValueError(f"unknown part {part!r}; known: {', '.join(PARTS)}")
     if isinstance(person, bool) or not isinstance(person, int) or person < 0:
         raise ValueError(f"person must be a non-negative integer, got {person!r}")
+    if track_id is not None and person:
+        raise ValueError("give person or track_id, not both")
     data = _load_json(where)
     fmt = detect_format(data) if format == "auto" else format
+    if track_id is not None and fmt == "mediapipe":
+        raise InputError(f"{where}: a MediaPipe file has no track ids; use --person instead")
 
     def read(part: str) -> Keypoints:
         if fmt == "mediapipe":
             return _read_mediapipe(where, data, part, person, float(min_confidence))
-        return _read_coco(where, data, fmt, part, person, float(min_confidence))
+        return _read_coco(where, data, fmt, part, person, float(min_confidence), track_id)
 
     try:
         return read(part)
