@@ -71,6 +71,50 @@ def test_refined_json_bounds_are_ordered_and_inside_the_initial_ones(result):
             if fr["regions"]:
                 for lo, hi in fr["angles"].values():
                     assert lo <= hi
+        rejected = [fr["frame"] for fr in f["frames"] if fr["rejected"]]
+        assert f["rejected_frames"] == rejected
+        assert all(fr["observed"] is not None for fr in f["frames"] if fr["rejected"])
+
+
+def test_refined_json_holds_the_refined_angles_of_keypoints_json(result):
+    """The refined angles in refined.json are the pose keypoints.json draws: the refined
+    hand's forward kinematics at them (with the path's palm) gives its 3-D keypoints; the
+    flexions lie within their frame's bounds."""
+    from dataclasses import replace
+
+    from artipose.hand import ANGLE_NAMES, keypoints
+
+    out, _ = result
+    doc = json.loads((out / "refined.json").read_text())
+    kp = json.loads((out / "keypoints.json").read_text())
+    poses = json.loads((out / "stage1" / "poses.json").read_text())
+    stage1 = poses["shape"]
+    shape = replace(
+        default_hand(stage1["palm_length"]),
+        lengths=np.array([np.mean(f["final_lengths_px"], axis=1) for f in doc["fingers"]]),
+        radii=np.asarray(stage1["radii"], float),
+        bases=np.asarray(stage1["bases"], float),
+        palm_half_thickness=stage1["palm_half_thickness"],
+        side=stage1["side"],
+    )
+    compared = 0
+    for k, row in enumerate(kp["frames"]):
+        if row["keypoints"] is None:
+            assert all("refined" not in f["frames"][k] for f in doc["fingers"])
+            continue
+        pose = np.asarray(poses["smoothed_path"][k]["pose"], float).copy()
+        for f in doc["fingers"]:
+            fr = f["frames"][k]
+            for name, value in fr["refined"].items():
+                pose[5 + ANGLE_NAMES.index(name)] = value
+            if fr["regions"]:
+                for name, (lo, hi) in fr["angles"].items():
+                    assert lo - 1e-9 <= fr["refined"][name] <= hi + 1e-9
+        xyz = keypoints(shape, pose)
+        xyz[:, 2] -= xyz[0, 2]
+        np.testing.assert_allclose(xyz, [p["xyz"] for p in row["keypoints"]], atol=1e-6)
+        compared += 1
+    assert compared >= FRAMES - 1
 
 
 def test_metrics_compare_rough_and_refined_against_the_truth(result, sequence):
@@ -182,7 +226,7 @@ def test_run_report_holds_both_stages(result):
             assert r["truth"] is not None
     assert len(data["frames"]) == FRAMES
     for rows in data["hypotheses"]:
-        assert sum(str(row.get("rank", "")).startswith("stage 2") for row in rows) == 5
+        assert sum(str(row.get("#", "")).startswith("stage 2") for row in rows) == 5
 
 
 def test_run_report_in_chromium(result, browser):

@@ -981,6 +981,7 @@ def _figures(result: LiftResult, out: Path) -> list[str]:
         unobserved=np.stack(hidden, axis=1),
         log_y=True,  # the upper bounds are often the assumed max length, far above
         lower_line=True,
+        columns=max(c.links for c in result.chains),  # a chain's bones on one row
     )
     written = ["lengths.png"]
     names, lo, hi, hidden = [], [], [], []
@@ -999,6 +1000,7 @@ def _figures(result: LiftResult, out: Path) -> list[str]:
             np.stack(hi, axis=1),
             title=f"joint angles: {Path(result.source).name}",
             unobserved=np.stack(hidden, axis=1),
+            columns=max(c.links for c in result.chains) - 1,
         )
         written.append("angles.png")
     return written

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hand import (
+    ANGLE_NAMES,
     FINGERS,
     FLEXION_NAMES,
     KEYPOINT_NAMES,
@@ -210,12 +211,17 @@ def _depth_ranges(ref: HandRefinement, k: int, samples: int = 128) -> NDArray[np
     return out
 
 
-def _refined_json(ref: HandRefinement, truth: Mapping[str, Any] | None):
+def _refined_json(
+    ref: HandRefinement,
+    truth: Mapping[str, Any] | None,
+    refined: Sequence[NDArray[np.float64] | None],
+):
     fingers = []
     final = ref.final_lengths()
     for f, ft in enumerate(ref.fingers):
         lo, hi = ft.bounds()
         counts = ft.counts()
+        rejected = np.zeros(len(ft.regions), bool) if ft.rejected is None else ft.rejected
         frames = []
         for k in range(len(ft.regions)):
             o = ft.observations[k]
@@ -225,9 +231,15 @@ def _refined_json(ref: HandRefinement, truth: Mapping[str, Any] | None):
                 entry["lengths"] = {
                     PHALANX_NAMES[f][j]: [lo[k, 3 + j], hi[k, 3 + j]] for j in range(3)
                 }
+            pose = refined[k] if k < len(refined) else None
+            if pose is not None:  # the point estimate: the fit, flexions within the bounds
+                entry["refined"] = {
+                    ANGLE_NAMES[4 * f + a]: float(pose[5 + 4 * f + a]) for a in range(4)
+                }
             entry["observed"] = (
                 None if o is None else {"matched_joint": o.joint, "lines": len(o.lines) - 2}
             )
+            entry["rejected"] = bool(rejected[k])
             frames.append(entry)
         fingers.append(
             {
@@ -238,6 +250,7 @@ def _refined_json(ref: HandRefinement, truth: Mapping[str, Any] | None):
                 "final_lengths_px": final[f],
                 "true_lengths_px": None if truth is None else np.asarray(truth["lengths"])[f],
                 "max_regions": int(counts.max()) if len(counts) else 0,
+                "rejected_frames": [int(k) for k in np.flatnonzero(rejected)],
                 "frames": frames,
             }
         )
@@ -297,42 +310,116 @@ def _keypoints_json(ref: HandRefinement, refined) -> tuple[dict, str]:
     return doc, buf.getvalue()
 
 
-def _plot(path: Path, ref: HandRefinement, truth, which: str) -> None:
+def _runs(flags: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """The (first, last) index of each run of True in ``flags`` (T,)."""
+    padded = np.concatenate([[False], np.asarray(flags, bool), [False]])
+    starts = np.flatnonzero(padded[1:] & ~padded[:-1])
+    ends = np.flatnonzero(~padded[1:] & padded[:-1]) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def _plot(
+    path: Path,
+    ref: HandRefinement,
+    truth,
+    which: str,
+    refined: Sequence[NDArray[np.float64] | None] = (),
+) -> None:
+    """``lengths.png`` or ``angles.png``: per phalanx the bounds over time (the band),
+    with the colours of ``report.html``: the refined angles (the fit) in black, the
+    truth green and dashed; the initial length bounds dotted; the frames where the
+    finger gave no observation shaded, those rejected as outliers (rule 3) ticked red."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     from .output import atomic_path
 
-    fig, axes = plt.subplots(5, 3, figsize=(11, 11), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(5, 3, figsize=(11, 11.5), sharex=True, constrained_layout=True)
     T = len(ref.fingers[0].regions)
     t = np.arange(T)
     true_lengths = None if truth is None else np.asarray(truth["lengths"], float)
     true_poses = None if truth is None else np.array([fr["pose"] for fr in truth["frames"]])
+    shown = {"bounds"}
     for f, ft in enumerate(ref.fingers):
         lo, hi = ft.bounds()
+        unseen = np.array([o is None for o in ft.observations], bool)
+        rejected = np.zeros(T, bool) if ft.rejected is None else np.asarray(ft.rejected, bool)
         for j in range(3):
             ax = axes[f, j]
+            for a, b in _runs(unseen):
+                ax.axvspan(a - 0.5, b + 0.5, color="0.5", alpha=0.15, lw=0)
+                shown.add("unseen")
+            if rejected.any():
+                ax.plot(
+                    t[rejected],
+                    np.zeros(int(rejected.sum())),
+                    "|",
+                    color="tab:red",
+                    ms=8,
+                    mew=1.5,
+                    transform=ax.get_xaxis_transform(),
+                    clip_on=False,
+                )
+                shown.add("rejected")
             col = 3 + j if which == "lengths" else j
             scale = 1.0 if which == "lengths" else 180.0 / math.pi
-            ax.fill_between(t, lo[:, col] * scale, hi[:, col] * scale, alpha=0.3, step="mid")
+            ax.fill_between(
+                t,
+                lo[:, col] * scale,
+                hi[:, col] * scale,
+                alpha=0.3,
+                step="mid",
+                color="tab:blue",
+                lw=0,
+            )
             if which == "lengths":
-                ax.axhline(ref.initial_lengths[f, j, 0], color="0.6", lw=0.8, ls=":")
-                ax.axhline(ref.initial_lengths[f, j, 1], color="0.6", lw=0.8, ls=":")
+                for bound in ref.initial_lengths[f, j]:
+                    ax.axhline(bound, color="0.45", lw=0.8, ls=":")
+                shown.add("initial")
                 if true_lengths is not None:
-                    ax.axhline(true_lengths[f, j], color="k", lw=1.0)
+                    ax.axhline(true_lengths[f, j], color="#2e9e44", lw=1.2, ls="--")
                 ax.set_title(f"{FINGERS[f]} {PHALANX_NAMES[f][j]} (px)", fontsize=9)
             else:
+                a = 5 + 4 * f + ANGLE_INDEX[j]
+                est = np.array([np.nan if p is None else p[a] for p in refined] or [np.nan])
+                if np.isfinite(est).any():
+                    ax.plot(t[: len(est)], np.degrees(est), color="#1d232b", lw=1.0)
+                    shown.add("estimate")
                 if true_poses is not None:
                     n = min(T, len(true_poses))
-                    ax.plot(t[:n], np.degrees(true_poses[:n, 5 + 4 * f + ANGLE_INDEX[j]]), "k")
+                    ax.plot(t[:n], np.degrees(true_poses[:n, a]), color="#2e9e44", lw=1.2, ls="--")
                 ax.set_title(f"{FLEXION_NAMES[f][j]} (deg)", fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel("frame")
+    if truth is not None:
+        shown.add("truth")
+    legend = {
+        "bounds": Patch(color="tab:blue", alpha=0.3, label="bounds (all regions)"),
+        "initial": Line2D([], [], color="0.45", lw=0.8, ls=":", label="initial bounds"),
+        "estimate": Line2D([], [], color="#1d232b", lw=1.0, label="refined (the fit)"),
+        "truth": Line2D([], [], color="#2e9e44", lw=1.2, ls="--", label="truth"),
+        "unseen": Patch(color="0.5", alpha=0.15, label="no observation of the finger"),
+        "rejected": Line2D(
+            [],
+            [],
+            color="tab:red",
+            marker="|",
+            ls="",
+            ms=8,
+            mew=1.5,
+            label="observation rejected (rule 3)",
+        ),
+    }
+    handles = [h for key, h in legend.items() if key in shown]
+    fig.legend(
+        handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False
+    )
     fig.suptitle(
-        f"stage 2: {'phalanx lengths' if which == 'lengths' else 'flexion angles'} — bounds "
-        f"(band){', truth (black)' if truth is not None else ''}"
+        f"stage 2: {'phalanx lengths' if which == 'lengths' else 'flexion angles'} over time"
     )
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
@@ -407,11 +494,18 @@ def _report(
         extra = []
         for f, ft in enumerate(ref.fingers):
             o = ft.observations[k] if k < len(ft.observations) else None
+            rejected = ft.rejected is not None and k < len(ft.rejected) and bool(ft.rejected[k])
+            if o is None:
+                seen = "none"
+            elif not o.joint:
+                seen = "base only"
+            else:
+                seen = f"end at joint {o.joint}" + (" (tip)" if o.joint == 3 else "")
             extra.append(
                 {
-                    "rank": f"stage 2: {FINGERS[f]}",
+                    "#": f"stage 2: {FINGERS[f]}",
                     "regions": len(ft.regions[k]) if k < len(ft.regions) else 0,
-                    "matched joint": None if o is None else (o.joint or None),
+                    "observation": seen + (", rejected (rule 3)" if rejected else ""),
                     "axis lines": None if o is None else len(o.lines) - 2,
                 }
             )
@@ -438,7 +532,10 @@ def _report(
         notes=(base.notes + " " if base.notes else "")
         + "Stage 2 bounds: one band per region (depth-flip hypotheses); the estimate is "
         "the finger's fit to its protrusion (from stage 1's angles, smoothed over time) "
-        "clipped to its bound.",
+        "clipped to its bound. Stage 2's rows: the finger's regions at the frame, what "
+        "stage 1 fixed (none; the base joint only; the base and the protrusion's end at "
+        "the finger's joint 1-3, 3 the tip; rejected: no region fits it, left out) and "
+        "how many axis lines.",
     )
     write_report(out / "report.html", report)
 
@@ -508,16 +605,16 @@ def run_pipeline(
         truth = None  # stage 1 did not compare it (another image size)
 
     written = [f"stage1/{name}" for name in stage1.written]
-    write_json(out / "refined.json", _refined_json(ref, truth))
-    written.append("refined.json")
     refined = _refined_poses(track, ref)
+    write_json(out / "refined.json", _refined_json(ref, truth, refined))
+    written.append("refined.json")
     doc, table = _keypoints_json(ref, refined)
     write_json(out / "keypoints.json", doc)
     with atomic_path(out / "keypoints.csv") as tmp:
         tmp.write_text(table)
     written += ["keypoints.json", "keypoints.csv"]
     for which in ("lengths", "angles"):
-        _plot(out / f"{which}.png", ref, truth, which)
+        _plot(out / f"{which}.png", ref, truth, which, refined)
         written.append(f"{which}.png")
     metrics = None
     if truth is not None:

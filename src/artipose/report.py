@@ -793,7 +793,18 @@ _OVERLAY_NOTES = (
     "truth.json). Ranges: the spread (min to max) of the beam's hypotheses per frame; "
     "the line is the smoothed best path (its poses averaged over neighbouring frames, so "
     "it may leave the spread); finger flexion is the sum of the finger's three "
-    "flexion angles."
+    "flexion angles. Table: the frame's beam in the tracker's order (# 0 is the frame's "
+    "best, the per-frame best of the metrics; the beam tree draws the same order); pose "
+    "'polished' is a pose fitted to the silhouette after the search (beyond the thesis), "
+    "whose part scores are those of the pose the search found and which shares that "
+    "pose's posterior with it; parent: the hypothesis it continues, # @ frame. Part "
+    "scores (thesis sec. 2.6), in palm lengths: x_p the palm's mean overhang length (eq. "
+    "2.5); x_ft[i] and x_fa[i] finger i's distance to its matched protrusion's end and "
+    "axis (eq. 2.6-2.7; i = 0 thumb .. 4 little); x_o[i] the mean overhang length of a "
+    "finger without a protrusion (sec. 2.6.3); x_h and x_u the whole hand's mean "
+    "overhang and underhang lengths (beyond the thesis). d_rough and d_polished: the "
+    "pixel disagreement (px², model outside the silhouette plus silhouette left "
+    "uncovered) before and after the polish."
 )
 
 
@@ -872,7 +883,8 @@ def report_from_track(
 
     The page: a summary of the run (statuses, speed, errors against the truth); per
     frame a caption (name, status, note, hypotheses, error against the truth) and one
-    row per beam hypothesis (rank, posterior, parent, whether on the smoothed path,
+    row per beam hypothesis (its place in the beam, found or polished, posterior,
+    parent, whether on the smoothed path,
     palm angles in degrees, part scores of :mod:`artipose.rough`); ranges of the wrist
     (px), the palm's phi, psi, chi and each finger's flexion (sum of its three flexion
     angles, degrees): min to max over the beam, the smoothed path as the estimate and
@@ -988,7 +1000,8 @@ def report_from_track(
         for i, h in enumerate(hyps):
             parent = h.get("parent")
             row: dict[str, Value] = {
-                "rank": i,
+                "#": i,
+                "pose": "polished" if "found_pose" in h else "found",
                 "posterior": h["posterior"],
                 "parent (# @ frame)": (
                     None if parent is None else f"{parent} @ {h.get('parent_frame')}"

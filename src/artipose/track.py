@@ -277,7 +277,8 @@ def evaluate_track(
     :func:`artipose.handsim.load_truth`.
 
     For the smoothed best path (``'smoothed'``: ``track.best``) and for the per-frame best
-    (``'per_frame'``: hypothesis 0, the highest posterior, of each frame):
+    (``'per_frame'``: hypothesis 0 of each frame, the tracker's best: the highest
+    posterior, polished where the search polishes, :meth:`RoughTracker._with_polished`):
 
     * ``mean_keypoint_error_px``: mean over the frames with an estimate and the 21
       keypoints of the image distance to the true ``keypoints_2d``;
@@ -816,7 +817,13 @@ def run_track(
 
     if size is None:  # not one frame could be read: nothing to draw on
         size = (320, 240)
-    from .trackviz import write_overlay_strip, write_overlay_video
+    from .trackviz import (
+        KEYPOINT_COLOUR,
+        MODEL_COLOUR,
+        TRUTH_COLOUR,
+        write_overlay_strip,
+        write_overlay_video,
+    )
 
     every = max(1, math.ceil(len(track.frames) / _STRIP_TILES))
     strip: list[NDArray[np.uint8]] = []
@@ -838,7 +845,10 @@ def run_track(
     fps = float(truth.get("fps", 10)) if truth is not None else 10.0
     write_overlay_video(out / "overlay.mp4", video_frames(), fps=fps)
     written.append("overlay.mp4")
-    write_overlay_strip(out / "overlay.png", strip, every=1, labels=labels)
+    legend = [("model outline", MODEL_COLOUR), ("estimated keypoints", KEYPOINT_COLOUR)]
+    if truth is not None:
+        legend.append(("true keypoints", TRUTH_COLOUR))
+    write_overlay_strip(out / "overlay.png", strip, every=1, labels=labels, legend=legend)
     written.append("overlay.png")
 
     for name in _OUTPUTS:  # left by an earlier run into DIR

@@ -259,9 +259,11 @@ def write_overlay_strip(
     every: int | None = None,
     columns: int = 8,
     labels: Sequence[str] | None = None,
+    legend: Sequence[tuple[str, tuple[int, int, int]]] = (),
 ) -> None:
     """A PNG grid of every ``every``-th overlay (frames 0, every, 2*every, ...), each
-    labelled ``labels[k]`` (default ``'frame k'``), ``columns`` tiles a row, atomic.
+    labelled ``labels[k]`` (default ``'frame k'``), ``columns`` tiles a row, atomic;
+    ``legend``: (text, RGB colour) pairs written in a line under the grid.
 
     ``frames``: (H, W, 3) uint8 (or (H, W) grey); tiles take the first frame's size,
     shrunk to at most 320 px wide, others are resized to it. ``every=None`` picks the
@@ -286,7 +288,8 @@ def write_overlay_strip(
     cols = min(columns, len(chosen))
     rows = math.ceil(len(chosen) / cols)
     gap, band = 4, 16  # px between tiles, px of label above each tile
-    height = rows * (th + band + gap) + gap
+    foot = 18 if legend else 0  # px of the legend's line
+    height = rows * (th + band + gap) + gap + foot
     width = cols * (tw + gap) + gap
     mosaic = np.full((height, width, 3), 255, dtype=np.uint8)
     positions: list[tuple[int, int, str]] = []
@@ -303,6 +306,19 @@ def write_overlay_strip(
     ax.set_axis_off()
     for y, x, text in positions:
         ax.text(x + 1, y, text, fontsize=7.5, va="center", ha="left", clip_on=True)
+    x = float(gap)
+    for text, colour in legend:
+        ax.text(
+            x / width,
+            1.0 - (height - foot / 2) / height,
+            "\u25a0 " + text,
+            transform=ax.transAxes,
+            fontsize=7.5,
+            va="center",
+            ha="left",
+            color=tuple(c / 255 for c in colour),
+        )
+        x += 7.0 * (len(text) + 4)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
@@ -351,12 +367,14 @@ def plot_beam_tree(
     normalised within each frame. ``best_path[k]``: index into ``tree[k]`` of the
     smoothed best path. ``frame_numbers`` (len(tree)): the x values (default 0, 1, ...).
 
-    x = frame, y = rank of the hypothesis within its frame by posterior (0 = best, at
-    the top); marker size and colour by normalised posterior; a thin grey edge from
-    each hypothesis to its parent; the best path thick in red; the per-frame best
-    ringed in black; frames with a re-initialised hypothesis (parent None after the
-    first frame) marked by a dotted vertical line. Raises ValueError for an
-    inconsistent tree.
+    x = frame, y = the hypothesis' place in its frame's beam, as listed (0 at the top:
+    the tracker's best, which ``poses.json``, the report and the per-frame metrics take;
+    the beam is not sorted by posterior where the search polished its best, whose
+    polished and found poses share its posterior, or kept another lineage alive); marker
+    size and colour by normalised posterior; a thin grey edge from each hypothesis to
+    its parent; the best path thick in red; the per-frame best ringed in black; frames
+    with a re-initialised hypothesis (parent None after the first frame) marked by a
+    dotted vertical line. Raises ValueError for an inconsistent tree.
     """
     _check_tree(tree, best_path)
     n = len(tree)
@@ -366,17 +384,14 @@ def plot_beam_tree(
         if len(frame_numbers) != n:
             raise ValueError(f"frame_numbers: {len(frame_numbers)} for {n} frames")
         xs = np.asarray(frame_numbers, dtype=np.float64)
-    # rank[k][i]: rank of hypothesis i of frame k (stable, so ties keep their order)
+    # ranks[k][i]: the row of hypothesis i of frame k (its place in the beam)
     ranks: list[NDArray[np.intp]] = []
     probs: list[NDArray[np.float64]] = []
     for hyps in tree:
         post = np.array([float(p) for p, _ in hyps], dtype=np.float64)
         total = post.sum()
         probs.append(post / total if total > 0 else np.full(len(post), 1.0 / len(post)))
-        order = np.argsort(-post, kind="stable")
-        rank = np.empty(len(post), dtype=np.intp)
-        rank[order] = np.arange(len(post))
-        ranks.append(rank)
+        ranks.append(np.arange(len(post)))
     beam = max(len(h) for h in tree)
 
     edges: list[tuple[tuple[float, float], tuple[float, float]]] = []
@@ -425,7 +440,7 @@ def plot_beam_tree(
     ax.scatter(
         xs,
         np.zeros(n),
-        s=(22.0 + 36.0 * np.array([p.max() for p in probs])) * shrink,
+        s=(22.0 + 36.0 * np.array([p[0] for p in probs])) * shrink,
         facecolors="none",
         edgecolors="k",
         linewidths=0.6,
@@ -438,7 +453,7 @@ def plot_beam_tree(
     ax.set_yticks(range(beam) if beam <= 12 else range(0, beam, max(1, beam // 10)))
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("frame")
-    ax.set_ylabel("rank in frame")
+    ax.set_ylabel("hypothesis (0: frame's best)")
     ax.grid(alpha=0.2, lw=0.5)
     handles = [
         Line2D([], [], color="tab:red", lw=2.0, marker="o", ms=3, label="best path (smoothed)"),

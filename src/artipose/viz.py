@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -40,6 +41,23 @@ def _save(fig, path: str | os.PathLike[str]) -> None:
     plt.close(fig)
 
 
+def _log_ticks(low: float, high: float, most: int = 7) -> list[float]:
+    """Tick values for a logarithmic axis over ``[low, high]`` (both > 0) that a reader
+    can read values from: the 1-2-5 series, or finer steps (1, 1.5, 2, 3, 4, 5, 6, 8
+    per decade, then every integer multiple) where that gives fewer than three ticks;
+    at most ``most``, and at least the two ends, rounded to two significant digits."""
+    if not (0 < low <= high and math.isfinite(high)):
+        raise ValueError(f"_log_ticks: need 0 < low <= high, got {low}, {high}")
+    decades = range(math.floor(math.log10(low)) - 1, math.ceil(math.log10(high)) + 1)
+    for mantissas in ((1, 2, 5), (1, 1.5, 2, 3, 4, 5, 6, 8), tuple(range(1, 10))):
+        ticks = [m * 10.0**e for e in decades for m in mantissas]
+        ticks = [t for t in ticks if low * (1 - 1e-9) <= t <= high * (1 + 1e-9)]
+        if len(ticks) >= 3:
+            step = math.ceil(len(ticks) / most)
+            return ticks[::step]
+    return sorted({float(f"{low:.2g}"), float(f"{high:.2g}")})
+
+
 def plot_ranges(
     path: str | os.PathLike[str],
     frames: NDArray,
@@ -53,6 +71,7 @@ def plot_ranges(
     unobserved: NDArray | None = None,
     log_y: bool = False,
     lower_line: bool = False,
+    columns: int | None = None,
 ) -> None:
     """Bounds over time of the named quantities (like thesis fig. 5.12-5.17).
 
@@ -62,15 +81,22 @@ def plot_ranges(
     ``unobserved`` (T, len(names)) bool: frames without an observation of the quantity,
     shaded grey; ``log_y``: a logarithmic value axis (bounds far apart, such as lengths
     whose upper bound is only an assumed maximum); ``lower_line``: the lower bound also
-    drawn as a line (where it is what the data taught).
+    drawn as a line (where it is what the data taught); ``columns``: that many panels a
+    row, filled row by row (so that a chain's bones share a row), instead of two columns
+    filled one after the other.
     """
     k = len(names)
-    cols = 2 if k > 1 else 1
+    cols = min(k, columns) if columns else (2 if k > 1 else 1)
     rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 2.6 * rows), squeeze=False)
+    width = 6.0 if cols <= 2 else 4.2
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, 2.6 * rows), squeeze=False)
     frames = np.asarray(frames)
+
+    def place(j: int) -> tuple[int, int]:
+        return (j // cols, j % cols) if columns else (j % rows, j // rows)
+
     for j, name in enumerate(names):
-        ax = axes[j % rows, j // rows] if cols > 1 else axes[j, 0]
+        ax = axes[place(j)]
         if unobserved is not None and np.any(unobserved[:, j]):
             hidden = np.concatenate([[False], np.asarray(unobserved[:, j], bool), [False]])
             starts = np.flatnonzero(hidden[1:] & ~hidden[:-1])
@@ -85,7 +111,7 @@ def plot_ranges(
                     label="not observed" if n == 0 else None,
                 )
         if lower_line:
-            ax.step(frames, lower[:, j], where="mid", color="tab:blue", lw=0.9)
+            ax.step(frames, lower[:, j], where="mid", color="tab:blue", lw=0.9, label="lower bound")
         ax.fill_between(
             frames,
             lower[:, j],
@@ -107,18 +133,20 @@ def plot_ranges(
         if truth is not None:
             ax.plot(frames, truth[:, j], color="k", lw=1.0, label="truth")
         ax.set_ylabel(_label(name))
-        if log_y and np.all(np.asarray(lower[:, j])[np.isfinite(lower[:, j])] > 0):
-            from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+        values = np.concatenate([np.asarray(lower[:, j], float), np.asarray(upper[:, j], float)])
+        values = values[np.isfinite(values)]
+        if log_y and values.size and values.min() > 0:
+            from matplotlib.ticker import FixedLocator, FormatStrFormatter, NullFormatter
 
             ax.set_yscale("log")
-            ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_major_locator(FixedLocator(_log_ticks(values.min(), values.max())))
             ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
             ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("frame")
     for j in range(k, rows * cols):
-        axes[j % rows, j // rows].set_visible(False)
+        axes[place(j)].set_visible(False)
     handles: dict[str, Any] = {}
     for ax in axes.flat:
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
