@@ -420,6 +420,10 @@ _JS = r"""
     if (typeof v === "boolean") { return v ? "\u2713" : ""; }
     if (typeof v === "number") {
       if (Number.isInteger(v)) { return String(v); }
+      var a = Math.abs(v);
+      if (a < 1e-4 || a >= 1e6) {  // as Python's "%.4g": 2.706e-05, not 0.00002706
+        return v.toExponential(3).replace(/\.?0+e/, "e").replace(/e([+-])(\d)$/, "e$10$2");
+      }
       return String(parseFloat(v.toPrecision(4)));
     }
     return String(v);
