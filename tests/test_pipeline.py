@@ -374,3 +374,11 @@ def test_summarise_over_runs():
     assert a["rough_keypoint_error_rel"] == pytest.approx(0.15)
     assert a["refined_keypoint_error_rel"] == pytest.approx(0.12)
     assert math.isnan(b["rough_keypoint_error_rel"]) and b["refined_keypoint_error_rel"] == 0.3
+
+
+def test_run_quiet_prints_nothing(sequence, tmp_path):
+    code, stdout, err = run(str(sequence), "--out", str(tmp_path / "q"), "--mask", "--quiet")
+    assert code == 0 and stdout == "" and err == ""
+    assert (tmp_path / "q" / "refined.json").is_file() and (
+        tmp_path / "q" / "report.html"
+    ).is_file()

@@ -708,3 +708,23 @@ def test_seeds_take_ranges_and_flatten_in_order():
     assert parser.parse_args([]).seeds == [7]
     assert parser.parse_args(["--seeds", "4", "0-2", "9-9"]).seeds == [4, 0, 1, 2, 9]
     assert parser.parse_args(["--seeds", "36-71"]).seeds == list(range(36, 72))
+
+
+def test_quiet_writes_the_outputs_and_prints_nothing(small_dir, tmp_path):
+    """--quiet on track and simulate: the same files, nothing on stdout or stderr (no
+    progress bar, no summary)."""
+    out = tmp_path / "quiet"
+    code, stdout, err = track(str(small_dir), "--out", str(out), "--beam", "1", "--quiet")
+    assert code == 0 and stdout == "" and err == ""
+    assert (out / "poses.json").is_file() and (out / "overlay.png").is_file()
+    buf_out, buf_err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf_out), contextlib.redirect_stderr(buf_err):
+        code = main(
+            ["simulate", "random", "--frames", "2", "--out", str(tmp_path / "s"), "--quiet"]
+        )
+    assert code == 0 and buf_out.getvalue() == "" and buf_err.getvalue() == ""
+    assert sorted(p.name for p in (tmp_path / "s").iterdir()) == [
+        "0000.png",
+        "0001.png",
+        "truth.json",
+    ]

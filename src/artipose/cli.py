@@ -598,9 +598,12 @@ def _simulate(args: argparse.Namespace) -> int:
     from .handsim import make_hand_sequence, write_sequence
 
     t0 = time.perf_counter()
-    seq = make_hand_sequence(args.scenario, seed=args.seed, frames=args.frames, progress=True)
-    write_sequence(seq, out, progress=True)
+    progress = not args.quiet
+    seq = make_hand_sequence(args.scenario, seed=args.seed, frames=args.frames, progress=progress)
+    write_sequence(seq, out, progress=progress)
     elapsed = time.perf_counter() - t0
+    if args.quiet:
+        return EXIT_OK
     w, h = seq.image_size
     print(
         f"simulate {seq.scenario} (seed {seq.seed}): {seq.frames} frames of {w}x{h} "
@@ -626,12 +629,14 @@ def _track(args: argparse.Namespace) -> int:
         beam=args.beam,
         side=args.hand,
         as_mask=args.mask,
-        progress=True,
+        progress=not args.quiet,
         config=_track_config(args),
         two_way=args.two_way,
         select=args.frame_range,
     )
     elapsed = time.perf_counter() - t0
+    if args.quiet:
+        return EXIT_OK
     s = report.summary
     statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
     print(
@@ -672,12 +677,14 @@ def _run(args: argparse.Namespace) -> int:
         side=args.hand,
         as_mask=args.mask,
         constraints=args.constraints,
-        progress=True,
+        progress=not args.quiet,
         track_config=_track_config(args),
         two_way=args.two_way,
         select=args.frame_range,
     )
     elapsed = time.perf_counter() - t0
+    if args.quiet:
+        return EXIT_OK
     s = report.summary
     statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
     print(
@@ -992,6 +999,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="T",
         help="number of frames (default: the scenario's own)",
     )
+    simulate.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     simulate.set_defaults(handler=_simulate)
 
     track = sub.add_parser(
@@ -1004,6 +1012,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     track.add_argument("input", metavar="INPUT", help="folder of images, an image or a video")
     _tracking_options(track)
+    track.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     track.set_defaults(handler=_track)
 
     run = sub.add_parser(
@@ -1029,6 +1038,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="hand constraints file (default: the packaged hand.toml)",
     )
+    run.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     run.set_defaults(handler=_run)
 
     lift = sub.add_parser(
