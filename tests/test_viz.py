@@ -55,3 +55,29 @@ def test_columns_put_a_chain_on_one_row(tmp_path):
     h3, w3 = imread(tmp_path / "rows.png").shape[:2]
     h2, w2 = imread(tmp_path / "cols.png").shape[:2]
     assert w3 / h3 > 2.0 and w2 / h2 < 2.0
+
+
+def test_writing_figures_leaves_pyplot_and_its_backend_alone(tmp_path):
+    """A notebook's backend and pyplot's figures stay as they were: the figures are
+    written from figures of their own (run in a fresh interpreter, since the test
+    session's backend is already chosen)."""
+    import subprocess
+    import sys
+
+    script = f"""
+import matplotlib
+matplotlib.use("svg")
+import matplotlib.pyplot as plt
+import numpy as np
+import artipose.trackviz, artipose.viz
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+lo, hi = np.zeros((3, 1)), np.ones((3, 1))
+artipose.viz.plot_ranges({str(tmp_path / "r.png")!r}, np.arange(3), ["a"], lo, hi)
+tree = [[(1.0, None)], [(0.5, 0), (0.5, 0)]]
+artipose.trackviz.plot_beam_tree({str(tmp_path / "t.png")!r}, tree, [0, 1])
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+assert plt.get_fignums() == [], plt.get_fignums()
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "r.png").stat().st_size > 0 and (tmp_path / "t.png").stat().st_size > 0

@@ -162,15 +162,11 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
 
 
 def _plot(path: Path, summaries: Sequence[dict[str, Any]]) -> None:
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .output import atomic_path
+    from .output import atomic_path, figure
 
     good = [s for s in summaries if "tracker" in s]
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = figure(figsize=(7, 3.6))
     x = np.arange(5)
     for i, (key, label) in enumerate(
         (
@@ -188,7 +184,6 @@ def _plot(path: Path, summaries: Sequence[dict[str, Any]]) -> None:
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

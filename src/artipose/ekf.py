@@ -99,6 +99,20 @@ class EKFConfig:
     reject_sigma: float = 3.0
     truncate: bool = True
 
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.beam, bool)
+            or not isinstance(self.beam, (int, np.integer))
+            or self.beam < 1
+        ):
+            raise ValueError(f"beam must be an integer >= 1, got {self.beam!r}")
+        if not (math.isfinite(self.parallel_threshold) and 0.0 <= self.parallel_threshold <= 1.0):
+            raise ValueError(
+                f"parallel_threshold must be in [0, 1], got {self.parallel_threshold!r}"
+            )
+        if not (math.isfinite(self.reject_sigma) and self.reject_sigma > 0):
+            raise ValueError(f"reject_sigma must be > 0, got {self.reject_sigma!r}")
+
 
 @dataclass(frozen=True)
 class EKFProblem:
@@ -125,8 +139,31 @@ class EKFProblem:
     root_std: float = 0.0
     rotation_std: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.observation_std) and self.observation_std > 0):
+            raise ValueError(f"observation_std must be > 0 px, got {self.observation_std!r}")
+        for name in ("acceleration_std", "root_std", "rotation_std"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
+        lay = self.model.layout(velocities=True)
+        phi, b = np.asarray(self.phi), np.asarray(self.b)
+        if phi.ndim != 2 or phi.shape[1] != lay.size or b.shape != (phi.shape[0],):
+            plain = self.model.layout(velocities=False).size
+            hint = (
+                " (constraints over the state without velocities: "
+                "LinearConstraints.embed(model.layout(True).names) adds them)"
+                if phi.ndim == 2 and phi.shape[1] == plain
+                else ""
+            )
+            raise ValueError(
+                f"phi must be (K, {lay.size}) and b (K,) over the state with velocities "
+                f"({', '.join(lay.names)}), got {phi.shape} and {b.shape}{hint}"
+            )
+
     @cached_property
     def layout(self) -> StateLayout:
+        """The state's layout, with the joint velocities."""
         return self.model.layout(velocities=True)
 
     @cached_property

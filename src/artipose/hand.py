@@ -42,6 +42,7 @@ rounded from the same sources and are the model's choice, not a measurement.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -213,8 +214,39 @@ class HandShape:
     side: Literal["right", "left"] = "right"
     finger_frames: NDArray[np.float64] = field(default_factory=_finger_bases, repr=False)
 
+    def __post_init__(self) -> None:
+        # own float copies (a mirrored or scaled hand shares no array with this one),
+        # checked once here so that every user of a shape can rely on them
+        if self.side not in ("right", "left"):
+            raise ValueError(f"side must be 'right' or 'left', not {self.side!r}")
+        for name in ("palm_length", "palm_half_thickness"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.number)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0 px, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        for name, want, positive in (
+            ("lengths", (5, 3), True),
+            ("radii", (5, 3), True),
+            ("bases", (5, 2), False),
+            ("palm_outline", (-1, 2), False),
+            ("finger_frames", (5, 3, 3), False),
+        ):
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.ndim != len(want) or any(
+                w not in (-1, a) for w, a in zip(want, arr.shape, strict=True)
+            ):
+                shown = "(K, 2)" if name == "palm_outline" else str(want)
+                raise ValueError(f"{name} must have shape {shown}, got {arr.shape}")
+            if not np.isfinite(arr).all() or (positive and (arr <= 0).any()):
+                raise ValueError(f"{name} must be finite{' and > 0 px' if positive else ''}")
+            object.__setattr__(self, name, arr)
+        if len(self.palm_outline) < 3:
+            raise ValueError(f"palm_outline needs at least 3 points, got {len(self.palm_outline)}")
+
     def scaled(self, factor: float) -> HandShape:
-        """The same hand ``factor`` times larger."""
+        """The same hand ``factor`` times larger (``factor`` > 0)."""
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
         return replace(
             self,
             palm_length=self.palm_length * factor,
@@ -228,7 +260,15 @@ class HandShape:
     def with_phalanges(
         self, length_factors: ArrayLike = 1.0, radius_factors: ArrayLike = 1.0
     ) -> HandShape:
-        """Phalanx lengths and radii multiplied by factors broadcast to (5, 3)."""
+        """Phalanx lengths and radii multiplied by factors (> 0) broadcast to (5, 3)."""
+        for name, f in (("length_factors", length_factors), ("radius_factors", radius_factors)):
+            arr = np.asarray(f, float)
+            try:
+                np.broadcast_to(arr, (5, 3))
+            except ValueError:
+                raise ValueError(
+                    f"{name} must broadcast to (5, 3), got shape {arr.shape}"
+                ) from None
         return replace(
             self,
             lengths=self.lengths * np.broadcast_to(np.asarray(length_factors, float), (5, 3)),
@@ -246,10 +286,12 @@ class HandShape:
 
 
 def default_hand(palm_length: float = 100.0, side: Literal["right", "left"] = "right") -> HandShape:
-    """The anthropometric default hand with the given palm length (px)."""
+    """The anthropometric default hand with the given palm length (px, > 0)."""
     if side not in ("right", "left"):
         raise ValueError(f"side must be 'right' or 'left', not {side!r}")
     p = float(palm_length)
+    if not (math.isfinite(p) and p > 0):
+        raise ValueError(f"palm_length must be a finite number > 0 px, got {palm_length!r}")
     return HandShape(
         palm_length=p,
         lengths=_default_lengths() * p,
@@ -328,8 +370,10 @@ def _as_batch(poses: ArrayLike) -> tuple[NDArray[np.float64], bool]:
     p = np.asarray(poses, dtype=float)
     single = p.ndim == 1
     p = np.atleast_2d(p)
-    if p.shape[-1] != POSE_SIZE:
-        raise ValueError(f"a pose has {POSE_SIZE} parameters, got shape {p.shape}")
+    if p.ndim != 2 or p.shape[-1] != POSE_SIZE:
+        raise ValueError(
+            f"poses must be ({POSE_SIZE},) or (N, {POSE_SIZE}), got shape {np.shape(poses)}"
+        )
     return p, single
 
 
@@ -337,6 +381,8 @@ def hand_points(shape: HandShape, poses: ArrayLike) -> NDArray[np.float64]:
     """(N, 5, 4, 3) camera-frame joint positions of every finger (base, joint, joint, tip)
     for poses (N, 25) (or (5, 4, 3) for one pose of shape (25,))."""
     p, single = _as_batch(poses)
+    if p.shape[0] == 0:
+        return np.zeros((0, 5, 4, 3))
     pts = _to_camera(shape, p, _chains(shape, p[:, 5:]))
     return pts[0] if single else pts
 

@@ -386,15 +386,11 @@ def summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _plot(path: Path, runs: Sequence[dict[str, Any]]) -> None:
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .output import atomic_path
+    from .output import atomic_path, figure
 
     names = sorted({r["scenario"] for r in runs})
-    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    fig, ax = figure(figsize=(7.5, 3.8))
     width = 0.8 / max(len(names), 1)
     tried = np.zeros(15, dtype=bool)
     for p in (p for r in runs for p in r["phalanges"]):
@@ -420,7 +416,6 @@ def _plot(path: Path, runs: Sequence[dict[str, Any]]) -> None:
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

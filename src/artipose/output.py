@@ -13,7 +13,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["write_json", "atomic_path", "to_jsonable", "unwritable_reason", "out_dir_problem"]
+__all__ = [
+    "write_json",
+    "atomic_path",
+    "to_jsonable",
+    "unwritable_reason",
+    "out_dir_problem",
+    "figure",
+]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -95,3 +102,19 @@ def out_dir_problem(folder: str | os.PathLike[str]) -> str | None:
     if path.exists() and not path.is_dir():
         return "exists and is not a directory (--out expects a directory)"
     return unwritable_reason(path)
+
+
+def figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **kwargs: Any):
+    """``(fig, axes)`` as ``matplotlib.pyplot.subplots`` gives them, but on a bare
+    :class:`matplotlib.figure.Figure`: nothing is registered with pyplot and its backend
+    is left as the user set it (a notebook's inline plots keep working), and the figure
+    is freed when it goes out of scope. ``layout`` (e.g. ``"constrained"``) and ``dpi``
+    go to the figure, the rest (``sharex``, ``squeeze``, ...) to ``Figure.subplots``.
+    ``nrows = ncols = 0``: no axes (``axes`` None)."""
+    from matplotlib.figure import Figure
+
+    fig_kw = {k: kwargs.pop(k) for k in ("layout", "dpi") if k in kwargs}
+    fig = Figure(figsize=figsize, **fig_kw)
+    if nrows == 0 and ncols == 0:
+        return fig, None
+    return fig, fig.subplots(nrows, ncols, **kwargs)

@@ -329,16 +329,12 @@ def _plot(
     with the colours of ``report.html``: the refined angles (the fit) in black, the
     truth green and dashed; the initial length bounds dotted; the frames where the
     finger gave no observation shaded, those rejected as outliers (rule 3) ticked red."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    from .output import atomic_path
+    from .output import atomic_path, figure
 
-    fig, axes = plt.subplots(5, 3, figsize=(11, 11.5), sharex=True, constrained_layout=True)
+    fig, axes = figure(5, 3, figsize=(11, 11.5), sharex=True, layout="constrained")
     T = len(ref.fingers[0].regions)
     t = np.arange(T)
     true_lengths = None if truth is None else np.asarray(truth["lengths"], float)
@@ -423,7 +419,6 @@ def _plot(
     )
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
-    plt.close(fig)
 
 
 def _report(
@@ -1013,15 +1008,11 @@ def known_joints_summary(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, An
 
 
 def _plot_known_joints(path: Path, summary: Sequence[Mapping[str, Any]], title: str) -> None:
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .output import atomic_path
+    from .output import atomic_path, figure
 
     noise = [s["noise_px"] for s in summary]
-    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    fig, ax = figure(figsize=(6, 4), layout="constrained")
     ax.plot(noise, [s["width_ratio"] for s in summary], "ko-", label="all phalanges")
     for j, name in enumerate(("proximal", "middle", "distal")):
         ax.plot(noise, [s["width_ratio_by_phalanx"][j] for s in summary], ".--", label=name)
@@ -1036,7 +1027,6 @@ def _plot_known_joints(path: Path, summary: Sequence[Mapping[str, Any]], title: 
     ax.legend(fontsize=8)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
-    plt.close(fig)
 
 
 def _main_known_joints(args) -> int:

@@ -20,6 +20,7 @@ from .geometry import (
     quaternion_multiply,
     rotation_vector_from_quaternion,
 )
+from .modelfile import frame_span_problem
 from .setmember import ChainProblem, Region, SetMemberConfig
 
 __all__ = [
@@ -209,9 +210,15 @@ class EKFTrack:
 def _frame_numbers(points: NDArray[np.float64], frames: ArrayLike | None) -> NDArray[np.int64]:
     if frames is None:
         return np.arange(points.shape[0])
-    frames = np.asarray(frames, dtype=np.int64)
+    raw = np.asarray(frames)
+    if raw.ndim != 1 or not (np.issubdtype(raw.dtype, np.integer) or np.all(np.mod(raw, 1) == 0)):
+        raise ValueError("frames must be a 1-D array of whole frame numbers")
+    frames = raw.astype(np.int64)
     if frames.shape[0] != points.shape[0] or np.any(np.diff(frames) <= 0):
         raise ValueError("frames must be strictly increasing, one per observation row")
+    problem = frame_span_problem(frames, "observation rows")
+    if problem is not None:
+        raise ValueError(problem)
     return frames
 
 
@@ -312,6 +319,20 @@ def run_ekf(
     config = config or ekf.EKFConfig()
     points = _check_points(points, problem.model)
     frames = _frame_numbers(points, frames)
+    names = problem.layout.names
+    for what, v in (("mean", mean), ("std", std)):
+        arr = np.asarray(v, dtype=float)
+        if arr.shape != (len(names),):
+            raise ValueError(
+                f"{what} must be ({len(names)},) over the state with velocities "
+                f"({', '.join(names)}), got {arr.shape}"
+            )
+        if not np.isfinite(arr).all():
+            raise ValueError(
+                f"{what} of {names[int(np.flatnonzero(~np.isfinite(arr))[0])]} is not finite"
+            )
+    if (np.asarray(std, dtype=float) < 0).any():
+        raise ValueError("std must be >= 0")
     hyp = ekf.initial_hypothesis(mean, std, orientation)
     hyps = [hyp]
     # the first frame goes through a whole step too: its prediction moves the angles by the

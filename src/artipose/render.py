@@ -23,12 +23,13 @@ Labels: 0 background, 1 palm, ``2 + 3 f + s`` for phalanx ``s`` of finger ``f``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .hand import HandShape, finger_segments, keypoints, palm_plate, palm_rotation
+from .hand import POSE_SIZE, HandShape, finger_segments, keypoints, palm_plate, palm_rotation
 
 __all__ = [
     "Window",
@@ -71,6 +72,12 @@ class Window:
     height: int
     step: float = 1.0
 
+    def __post_init__(self) -> None:
+        if not (self.step > 0 and math.isfinite(self.step)):
+            raise ValueError(f"step must be > 0 px, got {self.step!r}")
+        if self.width < 0 or self.height < 0:
+            raise ValueError(f"width and height must be >= 0, got {self.width} x {self.height}")
+
     def points(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel-centre coordinates ``u`` (width,) and ``v`` (height,)."""
         return (
@@ -80,8 +87,24 @@ class Window:
 
 
 def image_window(width: int, height: int, step: int = 1) -> Window:
-    """The whole ``width x height`` image sampled every ``step`` pixels."""
+    """The whole ``width x height`` image sampled every ``step`` pixels (whole numbers > 0)."""
+    for name, v in (("width", width), ("height", height), ("step", step)):
+        if isinstance(v, bool) or not float(v).is_integer() or v < 1:
+            raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
+    width, height, step = int(width), int(height), int(step)
     return Window(0.0, 0.0, -(-width // step), -(-height // step), float(step))
+
+
+def _finite_poses(poses: ArrayLike) -> NDArray[np.float64]:
+    """``poses`` as (N, 25) float; ValueError for another shape or a pose with NaN/inf
+    (which no pixel grid can hold)."""
+    p = np.atleast_2d(np.asarray(poses, dtype=float))
+    if p.ndim != 2 or p.shape[1] != POSE_SIZE:
+        raise ValueError(f"poses must be ({POSE_SIZE},) or (N, {POSE_SIZE}), got {np.shape(poses)}")
+    bad = ~np.isfinite(p).all(axis=1)
+    if bad.any():
+        raise ValueError(f"poses: pose {int(np.flatnonzero(bad)[0])} has NaN or inf values")
+    return p
 
 
 def batch_window(
@@ -89,8 +112,11 @@ def batch_window(
 ) -> Window:
     """A window on the integer-spaced grid (spacing ``step``) that holds every candidate's
     palm and fingers."""
-    kp = keypoints(shape, np.atleast_2d(poses))
-    plate = palm_plate(shape, np.atleast_2d(poses))
+    p = _finite_poses(poses)
+    if len(p) == 0:
+        raise ValueError("poses: no pose to hold")
+    kp = keypoints(shape, p)
+    plate = palm_plate(shape, p)
     pts = np.concatenate([kp[..., :2].reshape(-1, 2), plate[..., :2].reshape(-1, 2)])
     return _window_around(shape, pts, step, margin)
 
@@ -456,8 +482,14 @@ def render_masks(
     Each part's test is evaluated only near the part (see :func:`halfplane_spans` and
     :func:`_capsule_spans`); the masks are those of the dense test of every pixel.
     """
-    p = np.atleast_2d(np.asarray(poses, float))
+    p = _finite_poses(poses)
     u, v = window.points()
+    if len(p) == 0:
+        return np.zeros((0, len(v), len(u)), bool)
+    if fingers is not None and np.shape(fingers) != (5,):
+        raise ValueError(f"fingers must be 5 bools (thumb..little), got shape {np.shape(fingers)}")
+    if not (math.isfinite(forearm) and forearm >= 0):
+        raise ValueError(f"forearm must be a length >= 0 px, got {forearm!r}")
     if palm:
         mask = _palm_fill(shape, p, u, v)
     else:

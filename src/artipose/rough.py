@@ -39,7 +39,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from . import kernels
@@ -215,6 +215,23 @@ class Hypothesis:
     def searched_pose(self) -> NDArray[np.float64]:
         """The pose as the search found it (:attr:`found`, or :attr:`pose` if unpolished)."""
         return self.pose if self.found is None else self.found
+
+
+def _as_mask(mask: ArrayLike) -> NDArray[np.bool_]:
+    """A frame's silhouette as a (H, W) bool array; ValueError naming ``mask`` otherwise."""
+    arr = np.asarray(mask)
+    if arr.ndim != 2:
+        raise ValueError(f"mask must be a 2-D (H, W) array, got shape {arr.shape}")
+    if arr.dtype == bool:
+        return arr
+    if not (np.issubdtype(arr.dtype, np.number) and not np.iscomplexobj(arr)):
+        raise ValueError(f"mask must be bool or numeric, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating) and not np.isin(arr, (0.0, 1.0)).all():
+        raise ValueError(
+            "mask: a float mask must hold 0 and 1 only (an image? segment it first: "
+            "artipose.frames.segment)"
+        )
+    return arr != 0
 
 
 def _polished(h: Hypothesis, pose: NDArray[np.float64], before: float, after: float) -> Hypothesis:
@@ -563,8 +580,14 @@ class RoughTracker:
 
     # -- public -------------------------------------------------------------------------
     def step(self, mask: NDArray[np.bool_] | None, error: str | None = None) -> FrameResult:
-        """Process one frame's silhouette (None with ``error`` for an unreadable frame)."""
+        """Process one frame's silhouette (None with ``error`` for an unreadable frame).
+
+        ``mask`` (H, W): True (or nonzero) where the hand is; a bool, integer or float
+        array whose values are 0 and 1 (a float mask of other values is refused: it is an
+        image, for :func:`artipose.frames.segment`)."""
         t0 = time.perf_counter()
+        if mask is not None:
+            mask = _as_mask(mask)
         index = len(self.frames)
         if self.silhouettes is not None:
             self.silhouettes.append(mask)

@@ -201,6 +201,33 @@ class SetMemberConfig:
     kernel: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.criterion not in ("trace", "det"):
+            raise ValueError(f"criterion must be 'trace' or 'det', got {self.criterion!r}")
+        at_least = {
+            "samples": 2,
+            "samples_3d": 2,
+            "samples_3d_angle": 2,
+            "refine_levels": 0,
+            "linearise_iterations": 0,
+            "passes": 1,
+            "max_regions": 1,
+            "cut_levels": 0,
+            "cut_cells": 1,
+        }
+        for name, least in at_least.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
+                raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
+        for name in ("min_cut", "merge_ratio", "cut_step"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        if not 0.0 <= self.min_cut < 1.0:
+            raise ValueError(f"min_cut must be in [0, 1), got {self.min_cut!r}")
+        if self.merge_ratio < 1.0:
+            raise ValueError(f"merge_ratio must be >= 1, got {self.merge_ratio!r}")
+        if self.cut_step <= 0.0:
+            raise ValueError(f"cut_step must be > 0 rad, got {self.cut_step!r}")
         kernels.resolve(self.kernel)  # an unknown name, or "numba" without Numba, fails here
 
     @cached_property
@@ -568,8 +595,20 @@ def initial_region(
     upper = np.asarray(upper, dtype=float)
     if lower.shape != (st.n,) or upper.shape != (st.n,):
         raise ValueError(f"expected initial bounds of shape ({st.n},), got {lower.shape}")
+    names = problem.layout.names
+    for what, v in (("lower", lower), ("upper", upper)):
+        if not np.isfinite(v).all():
+            bad = names[int(np.flatnonzero(~np.isfinite(v))[0])]
+            raise ValueError(
+                f"initial {what} bound of {bad} is {v[names.index(bad)]}: bounds must be finite"
+            )
     if (lower > upper).any():
-        raise ValueError("initial lower bound above upper bound")
+        bad = names[int(np.flatnonzero(lower > upper)[0])]
+        raise ValueError(f"initial lower bound above upper bound ({bad})")
+    lengths = upper[problem.layout.r]
+    if (lengths <= 0).any():  # a lower bound below 0 is only loose; this allows no length
+        bad = names[problem.layout.r.start + int(np.flatnonzero(lengths <= 0)[0])]
+        raise ValueError(f"initial upper bound of the length {bad} is not positive")
     half = 0.5 * (upper - lower)
     half = np.maximum(half, 1e-9 * np.maximum(1.0, np.abs(upper)))
     center = 0.5 * (upper + lower)

@@ -620,15 +620,11 @@ def _plot_errors(
 ) -> None:
     """Per-frame mean keypoint error (palm lengths) of both paths, the lost line, and
     the frames without an estimate marked at the bottom."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .output import atomic_path
+    from .output import atomic_path, figure
 
     n = len(statuses)
-    fig, ax = plt.subplots(figsize=(float(np.clip(3.0 + 0.08 * n, 6.0, 16.0)), 3.2))
+    fig, ax = figure(figsize=(float(np.clip(3.0 + 0.08 * n, 6.0, 16.0)), 3.2))
     styles = {"smoothed": ("tab:red", "-", "smoothed best path"),
               "per_frame": ("tab:blue", "--", "per-frame best")}  # fmt: skip
     for key, (colour, ls, label) in styles.items():
@@ -651,7 +647,6 @@ def _plot_errors(
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
 
 
 def _write_csv(path: Path, track: Track, rows: dict[str, list[dict[str, Any]]]) -> None:

@@ -9,17 +9,13 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
+from numpy.typing import NDArray
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-
-from .output import atomic_path  # noqa: E402
+from .output import atomic_path, figure
 
 __all__ = [
     "MEDIAPIPE_CONNECTIONS",
@@ -300,7 +296,7 @@ def write_overlay_strip(
         mosaic[top : top + th, left : left + tw] = _fit_tile(_as_rgb(frames[k]), (th, tw))
         positions.append((top - band // 2, left, labels[k] if labels is not None else f"frame {k}"))
     dpi = 100
-    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    fig, _ = figure(0, 0, figsize=(width / dpi, height / dpi), dpi=dpi)
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.imshow(mosaic, interpolation="nearest")
     ax.set_axis_off()
@@ -321,7 +317,6 @@ def write_overlay_strip(
         x += 7.0 * (len(text) + 4)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
 
 
 # ----------------------------------------------------------------------------- beam tree
@@ -414,7 +409,7 @@ def plot_beam_tree(
 
     width = float(np.clip(2.5 + 0.09 * n, 6.0, 30.0))
     height = float(np.clip(1.6 + 0.35 * beam, 2.6, 6.0))
-    fig, ax = plt.subplots(figsize=(width, height))
+    fig, ax = figure(figsize=(width, height))
     shrink = min(1.0, math.sqrt(60.0 / n))  # smaller markers for long sequences
     for x in reinit:
         ax.axvline(x, color="0.35", lw=0.8, ls=":", zorder=0)
@@ -476,4 +471,3 @@ def plot_beam_tree(
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)

@@ -1,4 +1,5 @@
-"""Figures (Matplotlib, Agg backend). The core modules never import this one."""
+"""Figures (Matplotlib figures of their own, written as PNG; pyplot and its backend are
+left alone). The core modules never import this one."""
 
 from __future__ import annotations
 
@@ -7,14 +8,11 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-
-from .output import atomic_path  # noqa: E402
+from .output import atomic_path, figure
 
 __all__ = ["plot_ranges", "plot_gaussian_track", "plot_counts"]
 
@@ -38,7 +36,6 @@ def _label(name: str) -> str:
 def _save(fig, path: str | os.PathLike[str]) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
 
 
 def _log_ticks(low: float, high: float, most: int = 7) -> list[float]:
@@ -89,7 +86,7 @@ def plot_ranges(
     cols = min(k, columns) if columns else (2 if k > 1 else 1)
     rows = int(np.ceil(k / cols))
     width = 6.0 if cols <= 2 else 4.2
-    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, 2.6 * rows), squeeze=False)
+    fig, axes = figure(rows, cols, figsize=(width * cols, 2.6 * rows), squeeze=False)
     frames = np.asarray(frames)
 
     def place(j: int) -> tuple[int, int]:
@@ -156,7 +153,7 @@ def plot_ranges(
     _save(fig, path)
 
 
-def _tight_with_title(fig: plt.Figure, title: str) -> None:
+def _tight_with_title(fig: Figure, title: str) -> None:
     """``fig.tight_layout()`` leaving the top half inch to the figure's ``title`` (tight
     layout alone lets the suptitle overlap the first row of axes)."""
     if not title:
@@ -178,7 +175,7 @@ def plot_gaussian_track(
 ) -> None:
     """Mean ± 2σ over time (like thesis fig. 4.5, 4.11-4.14)."""
     k = len(names)
-    fig, axes = plt.subplots(k, 1, figsize=(7, 2.3 * k), squeeze=False, sharex=True)
+    fig, axes = figure(k, 1, figsize=(7, 2.3 * k), squeeze=False, sharex=True)
     for j, name in enumerate(names):
         ax = axes[j, 0]
         ax.errorbar(
@@ -210,7 +207,7 @@ def plot_counts(
     title: str = "",
 ) -> None:
     """Number of regions (or hypotheses) per frame."""
-    fig, ax = plt.subplots(figsize=(7, 2.2))
+    fig, ax = figure(figsize=(7, 2.2))
     ax.step(frames, counts, where="mid")
     ax.set_xlabel("frame")
     ax.set_ylabel(label)
