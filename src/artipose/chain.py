@@ -62,9 +62,11 @@ class StateLayout:
 
     @property
     def size(self) -> int:
+        """Number of state entries."""
         return len(self.names)
 
     def index(self, name: str) -> int:
+        """Position of the entry ``name``; ValueError listing the names otherwise."""
         try:
             return self.names.index(name)
         except ValueError:
@@ -135,6 +137,7 @@ class ChainModel:
 
     @property
     def world_dim(self) -> int:
+        """Dimension of the world the chain moves in: 2 (``space`` 2d) or 3."""
         return 2 if self.space == "2d" else 3
 
     def layout(self, velocities: bool = False) -> StateLayout:

@@ -204,6 +204,7 @@ class ChainLift:
 
     @property
     def links(self) -> int:
+        """Number of bones of the chain."""
         return len(self.joints) - 1
 
     def contains_lengths(self, r: ArrayLike, tol: float = 1e-9) -> bool:
@@ -233,6 +234,7 @@ class LiftResult:
     max_length: float = math.nan  # the upper bound used for every bone, px
 
     def chain(self, name: str) -> ChainLift:
+        """The chain called ``name``; KeyError listing the chains otherwise."""
         for c in self.chains:
             if c.name == name:
                 return c

@@ -148,6 +148,7 @@ class EKFTrack:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """Names of the state with velocities (:attr:`EKFProblem.layout`)."""
         return self.problem.layout.names
 
     def best(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -159,6 +160,7 @@ class EKFTrack:
         return mean, std
 
     def counts(self) -> NDArray[np.int64]:
+        """Number of hypotheses per frame, (T,)."""
         return np.array([len(h) for h in self.hypotheses])
 
     def held(self, truth: ArrayLike, forms: ArrayLike, k: float = 2.0) -> NDArray[np.bool_]:
@@ -181,6 +183,9 @@ class EKFTrack:
         return np.array(out)
 
     def to_json(self) -> dict:
+        """Per frame, every hypothesis with its mean and standard deviation per name (the
+        state with velocities), its log score and its mirrored links, as ``estimate.json``
+        holds them."""
         names = self.names
         frames = []
         for f, hyps in zip(self.frames, self.hypotheses, strict=True):

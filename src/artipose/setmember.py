@@ -270,6 +270,7 @@ class Region:
     applied: tuple = ()
 
     def guide_width(self) -> NDArray[np.float64]:
+        """``upper - lower`` of every guide (:attr:`ChainProblem.guide_names`)."""
         return self.upper - self.lower
 
 
@@ -317,6 +318,7 @@ class ChainProblem:
 
     @property
     def layout(self) -> StateLayout:
+        """The state's layout (no velocities in this estimator)."""
         return self.model.layout(velocities=False)
 
     @cached_property
@@ -331,6 +333,7 @@ class ChainProblem:
 
     @property
     def guide_names(self) -> tuple[str, ...]:
+        """Names of the guided quantities: the state, then ``theta_star2..``."""
         n = self.model.links
         return self.layout.names + tuple(f"theta_star{i}" for i in range(2, n + 1))
 
