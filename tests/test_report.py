@@ -544,6 +544,10 @@ def test_page_in_chromium_loads_and_the_slider_moves(browser, sample, sample_htm
     browser.find_element(By.TAG_NAME, "body").send_keys(Keys.HOME)
     back = state(browser)
     assert back["number"] == "10" and back["markers"] == s0["markers"]
+    assert browser.find_element(By.ID, "frame").get_attribute("aria-valuetext") == "frame 10"
+    # the arrows in the focused hypotheses table scroll it and leave the frame alone
+    browser.find_element(By.CSS_SELECTOR, "div.scroll").send_keys(Keys.ARROW_RIGHT)
+    assert state(browser)["number"] == "10"
     assert browser.execute_script("return window.__errors") == []
     assert [e for e in browser.get_log("browser") if e["level"] == "SEVERE"] == []
 

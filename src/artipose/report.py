@@ -590,6 +590,7 @@ _JS = r"""
     j = Math.max(0, Math.min(frames.length - 1, j | 0));
     var f = frames[j];
     slider.value = String(j);
+    slider.setAttribute("aria-valuetext", "frame " + f.index);  // read out, not the position
     if (f.src) {
       img.src = f.src;
       img.alt = "overlay of frame " + f.index;
@@ -617,6 +618,8 @@ _JS = r"""
     if (ev.target === slider || ev.altKey || ev.ctrlKey || ev.metaKey) { return; }
     var tag = ev.target && ev.target.tagName;
     if (tag === "INPUT" || tag === "TEXTAREA" || tag === "SELECT") { return; }
+    // a table box with the focus scrolls with the arrows, as any page does
+    if (ev.target.closest && ev.target.closest(".scroll")) { return; }
     var to = {ArrowRight: current + 1, ArrowLeft: current - 1, Home: 0,
               End: frames.length - 1}[ev.key];
     if (to === undefined) { return; }
@@ -728,7 +731,8 @@ def render_report(report: Report, *, max_width: int | None = 480, stride: int = 
     if hyps:
         parts.append(
             '<section id="hypotheses"><h2>Hypotheses</h2>'
-            '<div class="scroll"><table id="hypotheses-table"></table></div></section>'
+            '<div class="scroll" tabindex="0" aria-label="hypotheses of the shown frame">'
+            '<table id="hypotheses-table"></table></div></section>'
         )
     if ranges:
         parts += [
