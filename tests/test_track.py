@@ -37,6 +37,7 @@ OUTPUTS = (
     "metrics.json",
     "metrics.csv",
     "errors.png",
+    "fit.png",
 )
 
 
@@ -728,3 +729,38 @@ def test_quiet_writes_the_outputs_and_prints_nothing(small_dir, tmp_path):
         "0001.png",
         "truth.json",
     ]
+
+
+def test_disagreement_share_is_zero_for_the_pose_that_made_the_silhouette():
+    """A silhouette rendered from a pose (with the forearm, which the hand's side leaves
+    out) disagrees with that pose by little more than the 2 px grid's rounding, and more
+    the further the pose is moved or a finger folded."""
+    from artipose.hand import default_hand, open_pose
+    from artipose.polish import disagreement_share
+    from artipose.render import image_window, render_masks
+
+    hand = default_hand(60.0)
+    pose = open_pose((160.0, 200.0))
+    mask = render_masks(hand, pose, image_window(320, 240), forearm=80.0)[0]
+    own = disagreement_share(hand, pose, mask)
+    assert 0.0 <= own < 0.03
+    shares = []
+    for du in (3.0, 6.0, 12.0):
+        moved = pose.copy()
+        moved[0] += du
+        shares.append(disagreement_share(hand, moved, mask))
+    assert own < shares[0] < shares[1] < shares[2]
+    folded = pose.copy()
+    folded[5 + 4 * 2 : 5 + 4 * 3] = [1.4, 0.0, 1.5, 1.0]  # the middle finger into a fist
+    assert disagreement_share(hand, folded, mask) > own + 0.05
+
+
+def test_poses_json_holds_the_fit_the_summary_counts(main_run):
+    code, stdout, out = main_run
+    assert code == 0
+    doc = json.loads((out / "poses.json").read_text())
+    fit = [p["disagreement"] for p in doc["smoothed_path"]]
+    assert all(v is None or 0.0 <= v < 1.0 for v in fit)
+    assert sum(v is not None for v in fit) >= len(fit) - 1
+    assert "  fit      the model and the silhouette disagree by" in stdout
+    assert (out / "fit.png").stat().st_size > 0

@@ -654,6 +654,7 @@ def _track(args: argparse.Namespace) -> int:
         )
     if s.get("truth_note"):
         print(f"  note: {s['truth_note']}")
+    _print_fit(s)
     if report.metrics is not None:
         for key, label in (("smoothed", "smoothed path"), ("per_frame", "per-frame best")):
             m = report.metrics[key]
@@ -662,6 +663,22 @@ def _track(args: argparse.Namespace) -> int:
             print(f"  {label:<15} {err}, lost {m['lost_frames']} of {m['frames']} frames")
     print(f"wrote {', '.join(report.written)} to {out}")
     return EXIT_OK
+
+
+def _print_fit(summary: dict) -> None:
+    """The summary's line on how well the path's poses fit their silhouettes."""
+    from .track import FIT_WARNING
+
+    median = summary.get("disagreement_median")
+    if median is None:
+        return
+    poor = summary.get("poor_fit_frames") or []
+    shown = ", ".join(map(str, poor[:8])) + (", ..." if len(poor) > 8 else "")
+    tail = f"; {len(poor)} frame(s) above {FIT_WARNING} ({shown}): look at them in the overlay"
+    print(
+        f"  fit      the model and the silhouette disagree by {median:.3g} of its area "
+        f"(median over frames, fit.png){tail if poor else ''}"
+    )
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -694,6 +711,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     if s.get("truth_note"):
         print(f"  note: {s['truth_note']}")
+    _print_fit(s)
     if s.get("angle_width_deg") is not None:
         print(
             f"  stage 2  length bounds {s['length_width_px']:.3g} px wide on average (from "

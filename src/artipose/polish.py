@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from .hand import HandShape, palm_rotation, pose_limits
 from .render import batch_window, image_window, render_masks, sample_mask
 
-__all__ = ["PolishConfig", "disagreement", "polish_pose"]
+__all__ = ["PolishConfig", "disagreement", "disagreement_share", "polish_pose"]
 
 _DEG = np.pi / 180.0
 
@@ -98,6 +98,21 @@ def disagreement(
     model is rendered only in a window around the poses."""
     reference = np.asarray(reference, float)
     return _Scorer(shape, mask, reference, step_px)(poses)
+
+
+def disagreement_share(
+    shape: HandShape, pose: NDArray[np.float64], mask: NDArray[np.bool_], step_px: float = 2.0
+) -> float:
+    """The pixel disagreement ``d`` of one ``pose`` (25,) with the silhouette ``mask``
+    (H, W) (its own wrist line taken for the hand's side) over the silhouette's area on
+    the hand's side: 0 where model and silhouette agree; a diagnostic of how well a pose
+    explains its frame that needs no ground truth. NaN where the hand's side holds no
+    silhouette."""
+    pose = np.asarray(pose, float)
+    scorer = _Scorer(shape, mask, pose, step_px)
+    if scorer.on_side == 0:
+        return float("nan")
+    return float(scorer(pose[None])[0] / (scorer.on_side * scorer.step**2))
 
 
 class _Scorer:

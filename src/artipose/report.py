@@ -908,8 +908,12 @@ def report_from_track(
             metrics = _load_json(folder / "metrics.json")
         if beam_tree is None and (folder / "beam_tree.png").is_file():
             beam_tree = folder / "beam_tree.png"
-        if figures is None and (folder / "errors.png").is_file():
-            figures = {"Keypoint error per frame": folder / "errors.png"}
+        if figures is None:
+            named = {
+                "Fit to the silhouette per frame (no truth needed)": "fit.png",
+                "Keypoint error per frame": "errors.png",
+            }
+            figures = {k: folder / v for k, v in named.items() if (folder / v).is_file()}
         if truth is None and poses.get("input"):
             from .frames import truth_path
             from .handsim import load_truth

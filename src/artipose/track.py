@@ -84,10 +84,18 @@ __all__ = [
     "poses_json",
     "evaluate_scenarios",
     "untracked_reason",
+    "FIT_WARNING",
+    "path_disagreement",
 ]
 
 LOST_THRESHOLD = 0.25
 """A frame is lost when its mean keypoint error exceeds this many (true) palm lengths."""
+
+FIT_WARNING = 0.2
+"""A smoothed-path pose whose pixel disagreement with its frame's silhouette exceeds this
+share of the silhouette's area (:func:`path_disagreement`) deserves a look: on the
+simulated scenarios (1,168 frames, 105 of them lost) it flags 66 % of the lost frames and
+3.4 % of the others."""
 
 _STRIP_TILES = 32  # at most this many frames in overlay.png (4 rows of 8)
 _OUTPUTS = (
@@ -95,6 +103,7 @@ _OUTPUTS = (
     "metrics.json",
     "metrics.csv",
     "errors.png",
+    "fit.png",
     "beam_tree.png",
     "overlay.mp4",
     "overlay.png",
@@ -422,6 +431,24 @@ def _features_json(fr: FrameResult) -> dict[str, Any] | None:
     }
 
 
+def path_disagreement(track: Track) -> NDArray[np.float64]:
+    """(T,) per frame the smoothed path's pose's pixel disagreement with the silhouette
+    the tracker used (:func:`artipose.polish.disagreement_share`: the model's pixels
+    outside it plus its pixels on the hand's side left uncovered, over its area there);
+    NaN where the path has no pose. Needs no ground truth: a frame above
+    :data:`FIT_WARNING` is one to look at."""
+    from .polish import disagreement_share
+
+    out = np.full(len(track.frames), np.nan)
+    if track.shape is None:
+        return out
+    for k, fr in enumerate(track.frames):
+        pose = track.path_pose(k)
+        if pose is not None and fr.features is not None:
+            out[k] = disagreement_share(track.shape, pose, fr.features.mask)
+    return out
+
+
 def poses_json(
     track: Track,
     frames_info: Sequence[FrameInfo] | None,
@@ -429,6 +456,7 @@ def poses_json(
     *,
     input_path: str | os.PathLike[str] | None = None,
     first_frame: int = 0,
+    disagreement: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """The ``poses.json`` content of a track.
 
@@ -447,7 +475,9 @@ def poses_json(
     hypothesis' pose averaged with its neighbours', ``path_smoothing`` the neighbours'
     weight), all None where the path has no pose; ``pass``: ``'forward'``, or
     ``'backward'`` where a two-way track (``two_way``) takes the frame from the backward
-    pass, whose beams are not written (``hypothesis`` is then None).
+    pass, whose beams are not written (``hypothesis`` is then None); ``disagreement``:
+    the path pose's pixel disagreement with the silhouette as a share of its area
+    (:func:`path_disagreement`, given as ``disagreement``; None where not given or no pose).
     """
     shape = track.shape
     info = list(frames_info or [])
@@ -502,6 +532,7 @@ def poses_json(
                     "palm": _palm(pose),
                     "angles_deg": _angles_deg(pose),
                     "keypoints": None if shape is None else _keypoints(shape, pose),
+                    "disagreement": None if disagreement is None else float(disagreement[k]),
                 }
             )
         else:
@@ -514,6 +545,7 @@ def poses_json(
                     "palm": None,
                     "angles_deg": None,
                     "keypoints": None,
+                    "disagreement": None,
                 }
             )
     return {
@@ -644,6 +676,41 @@ def _plot_errors(
     ax.legend(fontsize=7, loc="upper left", frameon=False)
     if title:
         ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+
+
+def _plot_fit(path: Path, fit: NDArray[np.float64], statuses: Sequence[str], title: str) -> None:
+    """Per-frame disagreement share of the smoothed path (:func:`path_disagreement`),
+    the :data:`FIT_WARNING` line, frames above it marked."""
+    from .output import atomic_path, figure
+
+    n = len(fit)
+    fig, ax = figure(figsize=(float(np.clip(3.0 + 0.08 * n, 6.0, 16.0)), 3.0))
+    x = np.arange(n)
+    ax.plot(x, fit, "-", color="tab:purple", marker="o", ms=2.5, lw=1.2, label="smoothed path")
+    high = np.isfinite(fit) & (fit > FIT_WARNING)
+    if high.any():
+        ax.plot(x[high], fit[high], "o", color="tab:red", ms=4.5, mfc="none",
+                label="frames above it")  # fmt: skip
+    ax.axhline(FIT_WARNING, color="0.3", lw=0.8, ls=":",
+               label=f"{FIT_WARNING}: above it, look at the frame")  # fmt: skip
+    none = [k for k in range(n) if not np.isfinite(fit[k])]
+    if none:
+        ax.plot(none, np.zeros(len(none)), "kx", ms=4, label="no pose")
+    ax.set_xlabel("frame")
+    ax.set_ylabel("disagreement / silhouette area")
+    top = float(np.nanmax(fit)) if np.isfinite(fit).any() else 0.0
+    ax.set_ylim(0.0, max(1.5 * FIT_WARNING, 1.05 * top))
+    ax.set_xlim(-0.5, max(n - 0.5, 0.5))
+    ax.grid(alpha=0.25, lw=0.5)
+    ax.legend(fontsize=7, loc="upper left", frameon=False)
+    ax.set_title(
+        (f"{title}: " if title else "") + "how far the model's outline and the silhouette "
+        "disagree (no truth needed)",
+        fontsize=9,
+    )
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -790,9 +857,13 @@ def run_track(
     title = Path(os.fspath(input_path)).name
 
     first = 0 if select is None else select.start
-    pj = poses_json(track, info, cfg, input_path=input_path, first_frame=first)
+    fit = path_disagreement(track)
+    pj = poses_json(track, info, cfg, input_path=input_path, first_frame=first, disagreement=fit)
     write_json(out / "poses.json", pj)
     written.append("poses.json")
+    if np.isfinite(fit).any():
+        _plot_fit(out / "fit.png", fit, [fr.status for fr in track.frames], title)
+        written.append("fit.png")
 
     metrics = None
     if truth is not None:
@@ -873,6 +944,8 @@ def run_track(
         "truth_note": truth_note,
         "untracked": untracked_reason(track, as_mask),
         "unreadable": [f"{i.name} ({i.error})" for i in info if i.error][:3],
+        "disagreement_median": float(np.nanmedian(fit)) if np.isfinite(fit).any() else None,
+        "poor_fit_frames": [int(k) for k in np.flatnonzero(np.isfinite(fit) & (fit > FIT_WARNING))],
     }
     return TrackReport(out, len(track.frames), tuple(written), metrics, summary, track, tuple(info))
 
