@@ -69,19 +69,34 @@ def test_set_membership_settings_are_checked(setting, message):
         SetMemberConfig(**setting)
 
 
+def test_set_membership_settings_take_numpy_numbers():
+    config = SetMemberConfig(
+        samples=np.int64(20), merge_ratio=np.int64(2), cut_step=np.float32(0.1)
+    )
+    assert config.samples == 20
+
+
 def test_a_frame_span_that_no_sequence_has_is_refused_before_it_runs_for_hours():
     with pytest.raises(ValueError, match="span 20001 frames for 3 observation rows"):
         run_setmember(problem(), LOWER, UPPER, points(), frames=[0, 1, 20000])
     with pytest.raises(ValueError, match="whole frame numbers"):
         run_setmember(problem(), LOWER, UPPER, points(), frames=[0, 1.5, 3])
+    with pytest.raises(ValueError, match="whole frame numbers"):
+        run_setmember(problem(), LOWER, UPPER, points(), frames=["0", "1", "2"])
+    sparse = run_setmember(problem(), LOWER, UPPER, points(), frames=[0, 600, 1200])
+    assert sparse.frames.tolist() == [0, 600, 1200]  # sparse rows from Python run
     pts = np.zeros((4, 3, 2))
     with pytest.raises(ValueError, match="span 20001 frames for 4 rows of points"):
         lift_chain(pts, frames=[0, 1, 2, 20000])
 
 
-def test_lift_chain_with_nothing_observed_needs_a_max_length():
-    with pytest.raises(ValueError, match="no point observed and no max_length"):
+def test_lift_chain_with_no_bone_observed_needs_a_max_length():
+    with pytest.raises(ValueError, match="no bone observed .* and no max_length"):
         lift_chain(np.full((5, 4, 2), np.nan))
+    root_only = np.full((5, 4, 2), np.nan)
+    root_only[:, 0] = [10.0, 20.0]  # one point a frame bounds no length
+    with pytest.raises(ValueError, match="no bone observed"):
+        lift_chain(root_only)
     out = lift_chain(np.full((5, 4, 2), np.nan), max_length=100.0)
     assert np.all(out.lengths[:, 1] == 100.0)  # the given bound, nothing more
 
@@ -97,6 +112,9 @@ def test_the_ekf_checks_its_problem_settings_and_start():
         EKFProblem(MODEL, np.zeros((0, 6)), np.zeros(0), 1.7, -0.1)
     with pytest.raises(ValueError, match="beam must be an integer >= 1"):
         EKFConfig(beam=0)
+    EKFConfig(beam=np.int64(2), reject_sigma=math.inf)  # numpy integers; inf: never reject
+    empty = EKFProblem(MODEL, [], [], 1.7, 0.05)  # no constraints, as a plain empty list
+    assert empty.phi.shape == (0, 6) and empty.b.shape == (0,)
     ekf_problem = EKFProblem(MODEL, np.zeros((0, 6)), np.zeros(0), 1.7, 0.05)
     mean = np.r_[TRUE[:2], 0.0, 0.0, TRUE[2:]]
     std = np.r_[0.1, 0.1, 0.05, 0.05, 5.0, 5.0]
@@ -117,8 +135,12 @@ def test_hand_shapes_and_pose_batches_are_checked():
         HandShape(**{**hand.__dict__, "side": "up"})
     with pytest.raises(ValueError, match="factor must be a finite number > 0"):
         hand.scaled(-2.0)
-    with pytest.raises(ValueError, match="lengths must be finite and > 0"):
+    with pytest.raises(ValueError, match="length_factors must be finite and > 0"):
         hand.with_phalanges(-1.0)
+    scalar = HandShape(**{**hand.__dict__, "palm_length": np.array(80.0)})  # a 0-d array
+    assert scalar.palm_length == 80.0 and isinstance(scalar.palm_length, float)
+    with pytest.raises(ValueError, match="palm_length must be a finite number"):
+        HandShape(**{**hand.__dict__, "palm_length": 1 + 2j})
     with pytest.raises(ValueError, match=r"length_factors must broadcast to \(5, 3\)"):
         hand.with_phalanges([1, 2, 3, 4])
     mirrored = hand.mirrored()

@@ -223,6 +223,7 @@ def test_coco_track_id_follows_one_person_whatever_the_file_order(tmp_path):
     np.testing.assert_allclose(seven.points, a[:2])
     assert seven.crowded == 0
     eight = read_keypoints(path, track_id="8")  # ids compared as text
+    np.testing.assert_allclose(read_keypoints(path, track_id=8.0).points, b)  # 8.0 is 8
     np.testing.assert_allclose(eight.points, b)
     with pytest.raises(InputError) as err:
         read_keypoints(path, track_id=9)

@@ -162,7 +162,6 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
 
 
 def _plot(path: Path, summaries: Sequence[dict[str, Any]]) -> None:
-
     from .output import atomic_path, figure
 
     good = [s for s in summaries if "tracker" in s]

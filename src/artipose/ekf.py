@@ -110,8 +110,8 @@ class EKFConfig:
             raise ValueError(
                 f"parallel_threshold must be in [0, 1], got {self.parallel_threshold!r}"
             )
-        if not (math.isfinite(self.reject_sigma) and self.reject_sigma > 0):
-            raise ValueError(f"reject_sigma must be > 0, got {self.reject_sigma!r}")
+        if not self.reject_sigma > 0:  # +inf: never reject
+            raise ValueError(f"reject_sigma must be > 0 (inf: never), got {self.reject_sigma!r}")
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,11 @@ class EKFProblem:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
         lay = self.model.layout(velocities=True)
-        phi, b = np.asarray(self.phi), np.asarray(self.b)
+        phi, b = np.asarray(self.phi, dtype=float), np.asarray(self.b, dtype=float)
+        if phi.size == 0 and b.size == 0:  # no constraints, however the empty list is shaped
+            phi, b = np.zeros((0, lay.size)), np.zeros(0)
+            object.__setattr__(self, "phi", phi)
+            object.__setattr__(self, "b", b)
         if phi.ndim != 2 or phi.shape[1] != lay.size or b.shape != (phi.shape[0],):
             plain = self.model.layout(velocities=False).size
             hint = (

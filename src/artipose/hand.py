@@ -221,9 +221,10 @@ class HandShape:
             raise ValueError(f"side must be 'right' or 'left', not {self.side!r}")
         for name in ("palm_length", "palm_half_thickness"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float, np.number)) and math.isfinite(v) and v > 0):
+            arr = np.asarray(v)
+            if arr.ndim or arr.dtype.kind not in "iuf" or not (math.isfinite(arr) and arr > 0):
                 raise ValueError(f"{name} must be a finite number > 0 px, got {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, float(arr))
         for name, want, positive in (
             ("lengths", (5, 3), True),
             ("radii", (5, 3), True),
@@ -269,6 +270,8 @@ class HandShape:
                 raise ValueError(
                     f"{name} must broadcast to (5, 3), got shape {arr.shape}"
                 ) from None
+            if not (np.isfinite(arr).all() and (arr > 0).all()):
+                raise ValueError(f"{name} must be finite and > 0")
         return replace(
             self,
             lengths=self.lengths * np.broadcast_to(np.asarray(length_factors, float), (5, 3)),
@@ -418,6 +421,8 @@ def palm_plate(shape: HandShape, poses: ArrayLike) -> NDArray[np.float64]:
     """(N, 2, K, 3) camera-frame vertices of the palm plate's two faces (palmar, dorsal)."""
     p, _ = _as_batch(poses)
     k = len(shape.palm_outline)
+    if p.shape[0] == 0:
+        return np.zeros((0, 2, k, 3))
     local = np.zeros((p.shape[0], 2, k, 3))
     local[:, :, :, :2] = shape.palm_outline
     local[:, 0, :, 2] = shape.palm_half_thickness

@@ -557,25 +557,32 @@ def _read_coco(
     return _stack(path, fmt, rows, min_conf, crowded)
 
 
+def _id(value: Any) -> str:
+    """A track id as text: ``7``, ``7.0`` and ``"7"`` are one track."""
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value).strip()
+
+
 def _one_track(
     path: str, by_image: dict[Any, list[dict]], track_id: int | str
 ) -> dict[Any, list[dict]]:
     """Per image the annotations of track ``track_id`` (at most one; ids compared as
     text, so that ``3`` and ``"3"`` are one track)."""
-    tracks = {str(a["track_id"]) for found in by_image.values() for a in found if "track_id" in a}
+    tracks = {_id(a["track_id"]) for found in by_image.values() for a in found if "track_id" in a}
     if not tracks:
         raise InputError(
             f"{path}: no annotation has a 'track_id' (a tracker's output, such as PoseTrack's, "
             "has one); use --person instead"
         )
-    want = str(track_id)
+    want = _id(track_id)
     if want not in tracks:
         known = sorted(tracks, key=lambda t: (len(t), t))
         shown = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
         raise InputError(f"{path}: no annotation has track_id {want} (the file has {shown})")
     picked: dict[Any, list[dict]] = {}
     for image_id, found in by_image.items():
-        mine = [a for a in found if str(a.get("track_id")) == want]
+        mine = [a for a in found if "track_id" in a and _id(a["track_id"]) == want]
         if len(mine) > 1:
             raise InputError(
                 f"{path}: image {image_id!r} has {len(mine)} annotations of track_id {want}"

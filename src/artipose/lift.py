@@ -574,7 +574,7 @@ def lift_chain(
     rows = np.arange(pts.shape[0]) if frames is None else np.asarray(frames, dtype=np.int64)
     if rows.shape != (pts.shape[0],) or np.any(np.diff(rows) <= 0):
         raise ValueError("frames must be strictly increasing, one per row of points")
-    span = frame_span_problem(rows, "rows of points")
+    span = frame_span_problem(rows, "rows of points", per_row=100, extra=10_000)
     if span is not None:
         raise ValueError(span)
     full = np.arange(rows[0], rows[-1] + 1, dtype=np.int64)
@@ -582,8 +582,12 @@ def lift_chain(
     grid[rows - rows[0]] = pts
     bound = config.observation_bound
     limit = max_length if max_length is not None else config.max_length
-    if limit is None and not np.isfinite(pts).all(axis=-1).any():
-        raise ValueError(f"{name}: no point observed and no max_length: nothing bounds the lengths")
+    seen = np.isfinite(pts).all(axis=-1)
+    if limit is None and not (seen[:, 1:] & seen[:, :-1]).any():
+        raise ValueError(
+            f"{name}: no bone observed (both its ends in one frame) and no max_length: "
+            "nothing bounds the lengths"
+        )
     upper = np.broadcast_to(
         np.asarray(_extent(grid) if limit is None else limit, dtype=float), (n,)
     ).copy()

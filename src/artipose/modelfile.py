@@ -71,13 +71,18 @@ class InputError(ValueError):
     ``'PATH:LINE: what is wrong'``."""
 
 
-def frame_span_problem(frames: NDArray[np.int64], what: str = "detections") -> str | None:
+def frame_span_problem(
+    frames: NDArray[np.int64], what: str = "detections", per_row: int = 10, extra: int = 1000
+) -> str | None:
     """Why the sorted frame numbers ``frames`` (T,) do not look like the frames of one
-    sequence, or None: they span more than ``10 T + 1000`` frames. Every frame between two
-    numbers is predicted through, so such a span costs that many steps and widens the
-    bounds without limit (COCO image ids taken for frame numbers, say)."""
+    sequence, or None: they span more than ``per_row T + extra`` frames. Every frame
+    between two numbers is predicted through, so such a span costs that many steps and
+    widens the bounds without limit (COCO image ids taken for frame numbers, say). Files
+    get the default; the Python functions a wider one that only stops a runaway loop."""
+    if len(frames) == 0:
+        return None
     span = int(frames[-1] - frames[0]) + 1
-    if span <= 10 * len(frames) + 1000:
+    if span <= per_row * len(frames) + extra:
         return None
     return (
         f"the frame numbers span {span} frames for {len(frames)} {what}: they do not look "

@@ -386,7 +386,6 @@ def summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _plot(path: Path, runs: Sequence[dict[str, Any]]) -> None:
-
     from .output import atomic_path, figure
 
     names = sorted({r["scenario"] for r in runs})

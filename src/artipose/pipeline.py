@@ -1010,7 +1010,6 @@ def known_joints_summary(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, An
 
 
 def _plot_known_joints(path: Path, summary: Sequence[Mapping[str, Any]], title: str) -> None:
-
     from .output import atomic_path, figure
 
     noise = [s["noise_px"] for s in summary]

@@ -216,12 +216,13 @@ def _frame_numbers(points: NDArray[np.float64], frames: ArrayLike | None) -> NDA
     if frames is None:
         return np.arange(points.shape[0])
     raw = np.asarray(frames)
-    if raw.ndim != 1 or not (np.issubdtype(raw.dtype, np.integer) or np.all(np.mod(raw, 1) == 0)):
+    whole = raw.dtype.kind in "iu" or (raw.dtype.kind == "f" and np.all(np.mod(raw, 1) == 0))
+    if raw.ndim != 1 or not whole:
         raise ValueError("frames must be a 1-D array of whole frame numbers")
     frames = raw.astype(np.int64)
     if frames.shape[0] != points.shape[0] or np.any(np.diff(frames) <= 0):
         raise ValueError("frames must be strictly increasing, one per observation row")
-    problem = frame_span_problem(frames, "observation rows")
+    problem = frame_span_problem(frames, "observation rows", per_row=100, extra=10_000)
     if problem is not None:
         raise ValueError(problem)
     return frames

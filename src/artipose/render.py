@@ -126,7 +126,10 @@ def palm_window(
 ) -> Window:
     """:func:`batch_window` for the palm plates alone: the same grid points (the grid is
     anchored at multiples of ``step``), with as wide a border around every plate."""
-    plate = palm_plate(shape, np.atleast_2d(poses))
+    p = _finite_poses(poses)
+    if len(p) == 0:
+        raise ValueError("poses: no pose to hold")
+    plate = palm_plate(shape, p)
     return _window_around(shape, plate[..., :2].reshape(-1, 2), step, margin)
 
 

@@ -420,11 +420,13 @@ _JS = r"""
     if (typeof v === "boolean") { return v ? "\u2713" : ""; }
     if (typeof v === "number") {
       if (Number.isInteger(v)) { return String(v); }
-      var a = Math.abs(v);
-      if (a < 1e-4 || a >= 1e6) {  // as Python's "%.4g": 2.706e-05, not 0.00002706
-        return v.toExponential(3).replace(/\.?0+e/, "e").replace(/e([+-])(\d)$/, "e$10$2");
+      // as Python's "%.4g" (the summary's): 2.706e-05, 0.0001, 1.235e+04
+      var r = parseFloat(v.toPrecision(4));
+      var e = r === 0 ? 0 : Math.floor(Math.log10(Math.abs(r)) + 1e-12);
+      if (e < -4 || e >= 4) {
+        return r.toExponential(3).replace(/\.?0+e/, "e").replace(/e([+-])(\d)$/, "e$10$2");
       }
-      return String(parseFloat(v.toPrecision(4)));
+      return String(r);
     }
     return String(v);
   }
@@ -805,10 +807,11 @@ _OVERLAY_NOTES = (
     "best, the per-frame best of the metrics; the beam tree draws the same order); pose "
     "'polished' is a pose fitted to the silhouette after the search (beyond the thesis), "
     "whose part scores are those of the pose the search found and which shares that "
-    "pose's posterior with it; parent: the hypothesis it continues, # @ frame. Part "
-    "scores (thesis sec. 2.6), in palm lengths: x_p the palm's mean overhang length (eq. "
-    "2.5); x_ft[i] and x_fa[i] finger i's distance to its matched protrusion's end and "
-    "axis (eq. 2.6-2.7; i = 0 thumb .. 4 little); x_o[i] the mean overhang length of a "
+    "pose's posterior with it where both are kept; parent: the hypothesis it continues, "
+    "# @ frame. Part scores (thesis sec. 2.6), in palm lengths: x_p the palm's mean "
+    "overhang length (eq. 2.5); x_ft[i] and x_fa[i] finger i's distance to its matched "
+    "protrusion's end and axis (eq. 2.6-2.7; i = 0 thumb .. 4 little); x_o[i] the mean "
+    "overhang length of a "
     "finger without a protrusion (sec. 2.6.3); x_h and x_u the whole hand's mean "
     "overhang and underhang lengths (beyond the thesis). d_rough and d_polished: the "
     "pixel disagreement (px², model outside the silhouette plus silhouette left "

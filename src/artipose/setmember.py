@@ -38,6 +38,7 @@ ellipsoid (theorem 1), the guaranteed prediction, and the sampling margins
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -220,7 +221,7 @@ class SetMemberConfig:
                 raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
         for name in ("min_cut", "merge_ratio", "cut_step"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
         if not 0.0 <= self.min_cut < 1.0:
             raise ValueError(f"min_cut must be in [0, 1), got {self.min_cut!r}")

@@ -652,7 +652,6 @@ def _plot_errors(
 ) -> None:
     """Per-frame mean keypoint error (palm lengths) of both paths, the lost line, and
     the frames without an estimate marked at the bottom."""
-
     from .output import atomic_path, figure
 
     n = len(statuses)

@@ -1,7 +1,8 @@
 """Figures for the tracker: per-frame overlays (drawn with scikit-image, fast enough for
 every frame of a video), the overlay video and a contact strip, and the beam-search
-tree (Matplotlib, Agg backend, like thesis fig. 2.30). Every file is written atomically
-(:class:`artipose.output.atomic_path`). The core modules never import this one."""
+tree (like thesis fig. 2.30; Matplotlib figures of their own, pyplot left alone). Every
+file is written atomically (:class:`artipose.output.atomic_path`). The core modules never
+import this one."""
 
 from __future__ import annotations
 
@@ -284,9 +285,18 @@ def write_overlay_strip(
     cols = min(columns, len(chosen))
     rows = math.ceil(len(chosen) / cols)
     gap, band = 4, 16  # px between tiles, px of label above each tile
-    foot = 18 if legend else 0  # px of the legend's line
-    height = rows * (th + band + gap) + gap + foot
     width = cols * (tw + gap) + gap
+    # the legend under the grid: as many entries a line as fit (about 5.5 px a character
+    # at 7.5 pt), each line 16 px high
+    entry = [8.0 + 5.5 * (len(text) + 2) for text, _ in legend]
+    lines: list[list[int]] = []
+    for i, w in enumerate(entry):
+        if lines and sum(entry[j] for j in lines[-1]) + w <= width - 2 * gap:
+            lines[-1].append(i)
+        else:
+            lines.append([i])
+    foot = 16 * len(lines) + (4 if lines else 0)
+    height = rows * (th + band + gap) + gap + foot
     mosaic = np.full((height, width, 3), 255, dtype=np.uint8)
     positions: list[tuple[int, int, str]] = []
     for j, k in enumerate(chosen):
@@ -302,19 +312,22 @@ def write_overlay_strip(
     ax.set_axis_off()
     for y, x, text in positions:
         ax.text(x + 1, y, text, fontsize=7.5, va="center", ha="left", clip_on=True)
-    x = float(gap)
-    for text, colour in legend:
-        ax.text(
-            x / width,
-            1.0 - (height - foot / 2) / height,
-            "\u25a0 " + text,
-            transform=ax.transAxes,
-            fontsize=7.5,
-            va="center",
-            ha="left",
-            color=tuple(c / 255 for c in colour),
-        )
-        x += 7.0 * (len(text) + 4)
+    for n, line in enumerate(lines):
+        x = float(gap)
+        y = height - foot + 2 + 16 * n + 8  # px from the top: the line's middle
+        for i in line:
+            text, colour = legend[i]
+            ax.text(
+                x / width,
+                1.0 - y / height,
+                "\u25a0 " + text,
+                transform=ax.transAxes,
+                fontsize=7.5,
+                va="center",
+                ha="left",
+                color=tuple(c / 255 for c in colour),
+            )
+            x += entry[i]
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
 

@@ -42,7 +42,8 @@ def _log_ticks(low: float, high: float, most: int = 7) -> list[float]:
     """Tick values for a logarithmic axis over ``[low, high]`` (both > 0) that a reader
     can read values from: the 1-2-5 series, or finer steps (1, 1.5, 2, 3, 4, 5, 6, 8
     per decade, then every integer multiple) where that gives fewer than three ticks;
-    at most ``most``, and at least the two ends, rounded to two significant digits."""
+    at most ``most``; where none of these gives three, the two ends rounded to two
+    significant digits (one value where they round alike)."""
     if not (0 < low <= high and math.isfinite(high)):
         raise ValueError(f"_log_ticks: need 0 < low <= high, got {low}, {high}")
     decades = range(math.floor(math.log10(low)) - 1, math.ceil(math.log10(high)) + 1)
@@ -140,8 +141,12 @@ def plot_ranges(
             ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
             ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("frame")
+    lowest: dict[int, int] = {}  # column -> row of its lowest panel in use
+    for j in range(k):
+        r, c = place(j)
+        lowest[c] = max(lowest.get(c, r), r)
+    for c, r in lowest.items():
+        axes[r, c].set_xlabel("frame")
     for j in range(k, rows * cols):
         axes[place(j)].set_visible(False)
     handles: dict[str, Any] = {}
