@@ -200,8 +200,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--scenario", default="random", choices=SCENARIOS)
     add_seeds_argument(parser, [0, 1])
-    parser.add_argument("--samples", type=int, default=1000)
-    parser.add_argument("--tolerance-px", type=int, default=20)
+    parser.add_argument(
+        "--samples", type=int, default=1000, help="draws of each finger's angles (default 1000)"
+    )
+    parser.add_argument(
+        "--tolerance-px",
+        type=int,
+        default=20,
+        help="pixels a draw's silhouette may differ from the true one (default 20)",
+    )
     parser.add_argument("--jobs", type=positive_int, default=1)
     parser.add_argument("--out", required=True, help="folder for the results")
     args = parser.parse_args(argv)

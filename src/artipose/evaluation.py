@@ -21,9 +21,15 @@ def add_run_arguments(parser: Any, seeds: Sequence[int]) -> None:
     from .cli import add_seeds_argument, positive_int
     from .handsim import SCENARIOS
 
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    parser.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=list(SCENARIOS),
+        choices=SCENARIOS,
+        help="simulated scenarios to run (default: all four)",
+    )
     add_seeds_argument(parser, seeds)
-    parser.add_argument("--jobs", type=positive_int, default=1)
+    parser.add_argument("--jobs", type=positive_int, default=1, help="worker processes (default 1)")
 
 
 def split_override(item: str, known: Sequence[str]) -> tuple[str, str]:

@@ -433,7 +433,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "width (a floor under any guaranteed bound's width).",
     )
     add_run_arguments(ap, [0])
-    ap.add_argument("--fingers", nargs="+", choices=FINGERS, default=list(FINGERS))
+    ap.add_argument(
+        "--fingers", nargs="+", choices=FINGERS, default=list(FINGERS), help="default: all five"
+    )
     ap.add_argument(
         "--radius-factors",
         nargs="+",

@@ -889,7 +889,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "combined system's criteria per run and over all runs.",
     )
     add_run_arguments(parser, range(10))
-    parser.add_argument("--beam", type=positive_int, default=5)
+    parser.add_argument(
+        "--beam", type=positive_int, default=5, help="stage 1's beam width (default 5)"
+    )
     parser.add_argument("--json", help="also write the per-run metrics and the summary here")
     parser.add_argument(
         "--known-joints",

@@ -1092,7 +1092,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Track the simulated scenarios and print the stage-1 metrics per seed.",
     )
     add_run_arguments(parser, range(6))
-    parser.add_argument("--beams", nargs="+", type=positive_int, default=[5])
+    parser.add_argument(
+        "--beams",
+        nargs="+",
+        type=positive_int,
+        default=[5],
+        help="beam widths to compare (default 5)",
+    )
     parser.add_argument("--json", help="also write the metrics to this file")
     add_track_overrides(parser)
     args = parser.parse_args(argv)
@@ -1124,7 +1130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             lo, hi = total_interval(lost)
             print(
                 f"total {name:17s} beam {beam}: lost {sum(lost)} over {len(sel)} seeds "
-                f"(95 % over seeds {lo:.0f}-{hi:.0f}), "
+                f"(95 % interval of the total {lo:.0f}-{hi:.0f}, bootstrap over seeds), "
                 f"mean rel {np.mean(rel):.3f}, mean angle {np.mean(ang):.1f} deg"
             )
     if args.json:

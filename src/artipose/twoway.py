@@ -261,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "lost frames and keypoint errors of both paths and of the per-frame choice.",
     )
     add_run_arguments(parser, range(6))
-    parser.add_argument("--beam", type=positive_int, default=5)
+    parser.add_argument("--beam", type=positive_int, default=5, help="beam width (default 5)")
     parser.add_argument(
         "--window",
         type=int,
