@@ -8,6 +8,7 @@ import json
 import os
 import tempfile
 
+import numpy as np
 import pytest
 
 from artipose import output
@@ -85,3 +86,11 @@ def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path, capsys
     line = capsys.readouterr().err.strip()
     assert line == f"artipose: error: {out}: cannot write into {tmp_path}: Permission denied"
     assert not out.exists()
+
+
+def test_json_values_keep_no_negative_zero_nor_nan():
+    from artipose.output import to_jsonable
+
+    doc = to_jsonable({"a": -0.0, "b": np.float64(-0.0), "c": [np.nan, -np.inf, -1.5]})
+    text = json.dumps(doc)
+    assert text == '{"a": 0.0, "b": 0.0, "c": [null, null, -1.5]}'

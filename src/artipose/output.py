@@ -24,7 +24,8 @@ __all__ = [
 
 
 def to_jsonable(obj: Any) -> Any:
-    """NumPy scalars and arrays to Python; NaN and ±inf to None (JSON has neither)."""
+    """NumPy scalars and arrays to Python; NaN and ±inf to None (JSON has neither);
+    -0.0 to 0.0 (a bound of -0 reads as a sign that is not there)."""
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -36,7 +37,7 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, (np.integer,)):
         return int(obj)
     if isinstance(obj, (np.floating, float)):
-        v = float(obj)
+        v = float(obj) + 0.0  # -0.0 + 0.0 is 0.0
         return v if math.isfinite(v) else None
     return obj
 

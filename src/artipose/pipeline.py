@@ -302,8 +302,8 @@ def _keypoints_json(ref: HandRefinement, refined) -> tuple[dict, str]:
                 + [f"{v:.3f}" if np.isfinite(v) else "" for v in (*kp[i], dmin[i], dmax[i])]
             )
     doc = {
-        "frame": "camera (x right, y down, z away from the camera), px; depth relative to the "
-        "wrist; depth_range sampled over stage 2's regions (finger joints only)",
+        "coordinates": "camera (x right, y down, z away from the camera), px; depth relative "
+        "to the wrist; depth_range sampled over stage 2's regions (finger joints only)",
         "keypoint_names": list(KEYPOINT_NAMES),
         "frames": rows,
     }
