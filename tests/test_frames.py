@@ -24,6 +24,7 @@ from artipose.modelfile import InputError
 from artipose.trackviz import (
     MEDIAPIPE_CONNECTIONS,
     MODEL_COLOUR,
+    TREE_ROW,
     overlay_image,
     plot_beam_tree,
     write_overlay_strip,
@@ -446,3 +447,10 @@ def test_plot_beam_tree(tmp_path: Path) -> None:
         with pytest.raises(ValueError):
             plot_beam_tree(tmp_path / "bad.png", *args)
     assert not (tmp_path / "bad.png").exists() and hidden(tmp_path) == []
+    # a long sequence takes rows of at most TREE_ROW (120) frames: no wider than one row
+    # of 120 frames, four rows tall
+    long, best_long = random_tree(rng, 3 * TREE_ROW + 1, 10, reinit=200)
+    plot_beam_tree(tmp_path / "long.png", long, best_long)
+    h1, w1 = iio.imread(out).shape[:2]
+    h4, w4 = iio.imread(tmp_path / "long.png").shape[:2]
+    assert w4 <= w1 and h4 > 3 * h1

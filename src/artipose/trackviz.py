@@ -27,6 +27,7 @@ __all__ = [
     "write_overlay_video",
     "write_overlay_strip",
     "plot_beam_tree",
+    "TREE_ROW",
 ]
 
 MEDIAPIPE_CONNECTIONS: tuple[tuple[int, int], ...] = (
@@ -360,6 +361,10 @@ def _check_tree(
                 )
 
 
+TREE_ROW = 120
+"""The beam tree draws at most this many frames a row; a longer sequence takes rows."""
+
+
 def plot_beam_tree(
     path: str | os.PathLike[str],
     tree: Sequence[Sequence[tuple[float, int | None]]],
@@ -382,7 +387,8 @@ def plot_beam_tree(
     size and colour by normalised posterior; a thin grey edge from each hypothesis to
     its parent; the best path thick in red; the per-frame best ringed in black; frames
     with a re-initialised hypothesis (parent None after the first frame) marked by a
-    dotted vertical line. Raises ValueError for an inconsistent tree.
+    dotted vertical line. More than :data:`TREE_ROW` frames are drawn in rows of equal
+    length, one under the other. Raises ValueError for an inconsistent tree.
     """
     _check_tree(tree, best_path)
     n = len(tree)
@@ -420,49 +426,57 @@ def plot_beam_tree(
         if tree[k][best_path[k]][1] is not None
     ]
 
-    width = float(np.clip(2.5 + 0.09 * n, 6.0, 30.0))
+    # a long sequence in rows of at most TREE_ROW frames, each row readable on its own
+    rows = max(1, math.ceil(n / TREE_ROW))
+    per_row = math.ceil(n / rows)
+    width = float(np.clip(2.5 + 0.09 * per_row, 6.0, 30.0))
     height = float(np.clip(1.6 + 0.35 * beam, 2.6, 6.0))
-    fig, ax = figure(figsize=(width, height))
-    shrink = min(1.0, math.sqrt(60.0 / n))  # smaller markers for long sequences
-    for x in reinit:
-        ax.axvline(x, color="0.35", lw=0.8, ls=":", zorder=0)
-    if edges:
-        ax.add_collection(LineCollection(edges, colors="0.6", linewidths=0.5, zorder=1))
-    if best_segments:
-        ax.add_collection(LineCollection(best_segments, colors="tab:red", linewidths=2.0, zorder=3))
+    fig, axes = figure(rows, 1, figsize=(width, height * rows), squeeze=False)
+    shrink = min(1.0, math.sqrt(60.0 / per_row))  # smaller markers for long rows
     px = np.concatenate([np.full(len(h), xs[k]) for k, h in enumerate(tree)])
     py = np.concatenate(ranks).astype(np.float64)
     pp = np.concatenate(probs)
-    sc = ax.scatter(
-        px,
-        py,
-        s=(4.0 + 36.0 * pp) * shrink,
-        c=pp,
-        cmap="viridis",
-        vmin=0.0,
-        vmax=1.0,
-        linewidths=0,
-        zorder=2,
-    )
-    ax.scatter(xs, best_y, s=14.0 * shrink, color="tab:red", marker="o", linewidths=0, zorder=4)
-    ax.scatter(
-        xs,
-        np.zeros(n),
-        s=(22.0 + 36.0 * np.array([p[0] for p in probs])) * shrink,
-        facecolors="none",
-        edgecolors="k",
-        linewidths=0.6,
-        zorder=5,
-    )
-    cbar = fig.colorbar(sc, ax=ax, pad=0.01, fraction=0.03)
-    cbar.set_label("posterior (per frame)")
-    ax.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
-    ax.set_ylim(beam - 0.5, -0.5)
-    ax.set_yticks(range(beam) if beam <= 12 else range(0, beam, max(1, beam // 10)))
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("frame")
-    ax.set_ylabel("hypothesis (0: frame's best)")
-    ax.grid(alpha=0.2, lw=0.5)
+    for row, ax in enumerate(axes[:, 0]):
+        first, last = row * per_row, min(n, (row + 1) * per_row) - 1
+        for x in reinit:
+            ax.axvline(x, color="0.35", lw=0.8, ls=":", zorder=0)
+        if edges:
+            ax.add_collection(LineCollection(edges, colors="0.6", linewidths=0.5, zorder=1))
+        if best_segments:
+            ax.add_collection(
+                LineCollection(best_segments, colors="tab:red", linewidths=2.0, zorder=3)
+            )
+        sc = ax.scatter(
+            px,
+            py,
+            s=(4.0 + 36.0 * pp) * shrink,
+            c=pp,
+            cmap="viridis",
+            vmin=0.0,
+            vmax=1.0,
+            linewidths=0,
+            zorder=2,
+        )
+        ax.scatter(xs, best_y, s=14.0 * shrink, color="tab:red", marker="o", linewidths=0, zorder=4)
+        ax.scatter(
+            xs,
+            np.zeros(n),
+            s=(22.0 + 36.0 * np.array([p[0] for p in probs])) * shrink,
+            facecolors="none",
+            edgecolors="k",
+            linewidths=0.6,
+            zorder=5,
+        )
+        cbar = fig.colorbar(sc, ax=ax, pad=0.01, fraction=0.03)
+        cbar.set_label("posterior (per frame)")
+        ax.set_xlim(xs[first] - 0.5, xs[last] + 0.5)
+        ax.set_ylim(beam - 0.5, -0.5)
+        ax.set_yticks(range(beam) if beam <= 12 else range(0, beam, max(1, beam // 10)))
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel("frame")
+        ax.set_ylabel("hypothesis (0: frame's best)")
+        ax.grid(alpha=0.2, lw=0.5)
+    ax = axes[0, 0]
     handles = [
         Line2D([], [], color="tab:red", lw=2.0, marker="o", ms=3, label="best path (smoothed)"),
         Line2D([], [], color="none", marker="o", mec="k", mfc="none", ms=5, label="best in frame"),
