@@ -145,6 +145,9 @@ def test_keypoints_csv_has_every_frame_and_keypoint(result):
     assert len(rows) == FRAMES * 21
     assert [r["keypoint"] for r in rows[:21]] == list(KEYPOINT_NAMES)
     doc = json.loads((out / "keypoints.json").read_text())
+    # the description of the coordinates apart from the frames' own frame numbers
+    assert sorted(doc) == ["coordinates", "frames", "keypoint_names"]
+    assert [f["frame"] for f in doc["frames"]] == list(range(FRAMES))
     kp = doc["frames"][0]["keypoints"]
     assert kp[0]["xyz"][2] == pytest.approx(0.0)  # depth relative to the wrist
     for p in kp[2:5]:  # thumb joints beyond its base: the depth range sampled over the

@@ -217,3 +217,28 @@ def test_the_track_command_takes_two_way(small_two_way, tmp_path):
         code = main(["track", src, "--out", str(tmp_path / "cli"), "--beam", "2", "--two-way"])
     assert code == 0
     assert json.loads((tmp_path / "cli" / "poses.json").read_text())["two_way"] is True
+
+
+def test_the_fit_of_a_two_way_path_scores_the_pose_it_reports(small_two_way):
+    """path_disagreement scores each frame's path pose, the backward pass' where the path
+    takes the frame from it, against that frame's silhouette; poses.json holds the same."""
+    from artipose.polish import disagreement_share
+    from artipose.track import path_disagreement
+
+    out, track, _ = small_two_way
+    fit = path_disagreement(track)
+    backward = [k for k in range(len(fit)) if track.path_source[k] == 1]
+    assert backward
+    for k in range(len(fit)):
+        pose = track.path_pose(k)
+        want = disagreement_share(track.shape, pose, track.frames[k].features.mask)
+        assert fit[k] == pytest.approx(want)
+    doc = json.loads((out / "poses.json").read_text())
+    np.testing.assert_allclose([p["disagreement"] for p in doc["smoothed_path"]], fit)
+    # with the forward pose instead the backward frames score differently (or the same
+    # where the two passes agree): the fit follows path_source
+    forward = replace(track, path_source=np.zeros(len(fit), np.int64))
+    assert not np.allclose(path_disagreement(forward)[backward], fit[backward]) or all(
+        np.allclose(forward.path_pose(k), track.path_pose(k)) for k in backward
+    )
+    assert np.isnan(path_disagreement(replace(track, shape=None))).all()

@@ -675,8 +675,8 @@ def _print_fit(summary: dict) -> None:
     poor = summary.get("poor_fit_frames") or []
     shown = ", ".join(map(str, poor[:8])) + (", ..." if len(poor) > 8 else "")
     tail = (
-        f"; {len(poor)} frame(s) above {FIT_WARNING}, where most frames that miss the hand "
-        f"lie ({shown}): worth a look in the overlay"
+        f"; above {FIT_WARNING}, where most frames that miss the hand lie: {len(poor)} "
+        f"frame(s) ({shown}), worth a look in the overlay"
     )
     print(
         f"  fit      the model and the silhouette disagree by {median:.3g} of its area "

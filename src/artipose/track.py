@@ -432,10 +432,10 @@ def _features_json(fr: FrameResult) -> dict[str, Any] | None:
 
 
 def path_disagreement(track: Track) -> NDArray[np.float64]:
-    """(T,) per frame the smoothed path's pose's pixel disagreement with the silhouette
-    the tracker used (:func:`artipose.polish.disagreement_share`: the model's pixels
-    outside it plus its pixels on the hand's side left uncovered, over its area there);
-    NaN where the path has no pose. Needs no ground truth: a frame above
+    """(T,) per frame the smoothed path's pose's pixel disagreement with the frame's
+    cleaned silhouette (``Features.mask``; :func:`artipose.polish.disagreement_share`:
+    the model's pixels outside it plus its pixels on the hand's side left uncovered, over
+    its area there); NaN where the path has no pose. Needs no ground truth: a frame above
     :data:`FIT_WARNING` is one to look at."""
     from .polish import disagreement_share
 
@@ -697,7 +697,7 @@ def _plot_fit(path: Path, fit: NDArray[np.float64], statuses: Sequence[str], tit
                label=f"{FIT_WARNING}: above it, look at the frame")  # fmt: skip
     none = [k for k in range(n) if not np.isfinite(fit[k])]
     if none:
-        ax.plot(none, np.zeros(len(none)), "kx", ms=4, label="no pose")
+        ax.plot(none, np.zeros(len(none)), "kx", ms=4, label="no fit (no pose or silhouette)")
     ax.set_xlabel("frame")
     ax.set_ylabel("disagreement / silhouette area")
     top = float(np.nanmax(fit)) if np.isfinite(fit).any() else 0.0

@@ -363,6 +363,8 @@ def _check_tree(
 
 TREE_ROW = 120
 """The beam tree draws at most this many frames a row; a longer sequence takes rows."""
+TREE_ROWS = 8
+"""At most this many rows: a longer sequence puts more frames in each."""
 
 
 def plot_beam_tree(
@@ -388,7 +390,8 @@ def plot_beam_tree(
     its parent; the best path thick in red; the per-frame best ringed in black; frames
     with a re-initialised hypothesis (parent None after the first frame) marked by a
     dotted vertical line. More than :data:`TREE_ROW` frames are drawn in rows of equal
-    length, one under the other. Raises ValueError for an inconsistent tree.
+    length, one under the other (at most :data:`TREE_ROWS`: beyond, the rows hold more).
+    Raises ValueError for an inconsistent tree.
     """
     _check_tree(tree, best_path)
     n = len(tree)
@@ -408,8 +411,11 @@ def plot_beam_tree(
         ranks.append(np.arange(len(post)))
     beam = max(len(h) for h in tree)
 
+    # every edge, segment and marker with the index of the frame it ends at, so that each
+    # row draws its own frames only
     edges: list[tuple[tuple[float, float], tuple[float, float]]] = []
-    reinit: list[float] = []
+    edge_k: list[int] = []
+    reinit: list[int] = []
     for k in range(1, n):
         fresh = False
         for i, (_, parent) in enumerate(tree[k]):
@@ -417,51 +423,65 @@ def plot_beam_tree(
                 fresh = True
                 continue
             edges.append(((xs[k - 1], ranks[k - 1][parent]), (xs[k], ranks[k][i])))
+            edge_k.append(k)
         if fresh:
-            reinit.append(float(xs[k]))
+            reinit.append(k)
     best_y = np.array([ranks[k][best_path[k]] for k in range(n)], dtype=np.float64)
-    best_segments = [
-        ((xs[k - 1], best_y[k - 1]), (xs[k], best_y[k]))
-        for k in range(1, n)
-        if tree[k][best_path[k]][1] is not None
-    ]
+    segment_k = [k for k in range(1, n) if tree[k][best_path[k]][1] is not None]
+    best_segments = [((xs[k - 1], best_y[k - 1]), (xs[k], best_y[k])) for k in segment_k]
 
-    # a long sequence in rows of at most TREE_ROW frames, each row readable on its own
-    rows = max(1, math.ceil(n / TREE_ROW))
+    # a long sequence in rows of at most TREE_ROW frames, each row readable on its own (at
+    # most TREE_ROWS rows: beyond, the rows hold more frames)
+    rows = min(TREE_ROWS, max(1, math.ceil(n / TREE_ROW)))
     per_row = math.ceil(n / rows)
     width = float(np.clip(2.5 + 0.09 * per_row, 6.0, 30.0))
     height = float(np.clip(1.6 + 0.35 * beam, 2.6, 6.0))
     fig, axes = figure(rows, 1, figsize=(width, height * rows), squeeze=False)
     shrink = min(1.0, math.sqrt(60.0 / per_row))  # smaller markers for long rows
-    px = np.concatenate([np.full(len(h), xs[k]) for k, h in enumerate(tree)])
+    pk = np.concatenate([np.full(len(h), k) for k, h in enumerate(tree)])
+    px = xs[pk]
     py = np.concatenate(ranks).astype(np.float64)
     pp = np.concatenate(probs)
+    edge_k_arr = np.asarray(edge_k, dtype=np.intp)
+    segment_k_arr = np.asarray(segment_k, dtype=np.intp)
+    best0 = np.array([p[0] for p in probs])
     for row, ax in enumerate(axes[:, 0]):
         first, last = row * per_row, min(n, (row + 1) * per_row) - 1
-        for x in reinit:
-            ax.axvline(x, color="0.35", lw=0.8, ls=":", zorder=0)
-        if edges:
-            ax.add_collection(LineCollection(edges, colors="0.6", linewidths=0.5, zorder=1))
-        if best_segments:
+        for k in reinit:
+            if first <= k <= last:
+                ax.axvline(xs[k], color="0.35", lw=0.8, ls=":", zorder=0)
+        # the row's own frames, and the edges into them (from the row before's last frame)
+        mine = [edges[j] for j in np.flatnonzero((edge_k_arr >= first) & (edge_k_arr <= last))]
+        if mine:
+            ax.add_collection(LineCollection(mine, colors="0.6", linewidths=0.5, zorder=1))
+        picked = np.flatnonzero((segment_k_arr >= first) & (segment_k_arr <= last))
+        if picked.size:
             ax.add_collection(
-                LineCollection(best_segments, colors="tab:red", linewidths=2.0, zorder=3)
+                LineCollection(
+                    [best_segments[j] for j in picked], colors="tab:red", linewidths=2.0, zorder=3
+                )
             )
+        sel = (pk >= first) & (pk <= last)
+        own = slice(first, last + 1)
         sc = ax.scatter(
-            px,
-            py,
-            s=(4.0 + 36.0 * pp) * shrink,
-            c=pp,
+            px[sel],
+            py[sel],
+            s=(4.0 + 36.0 * pp[sel]) * shrink,
+            c=pp[sel],
             cmap="viridis",
             vmin=0.0,
             vmax=1.0,
             linewidths=0,
             zorder=2,
         )
-        ax.scatter(xs, best_y, s=14.0 * shrink, color="tab:red", marker="o", linewidths=0, zorder=4)
         ax.scatter(
-            xs,
-            np.zeros(n),
-            s=(22.0 + 36.0 * np.array([p[0] for p in probs])) * shrink,
+            xs[own], best_y[own], s=14.0 * shrink, color="tab:red", marker="o", linewidths=0,
+            zorder=4,
+        )  # fmt: skip
+        ax.scatter(
+            xs[own],
+            np.zeros(last + 1 - first),
+            s=(22.0 + 36.0 * best0[own]) * shrink,
             facecolors="none",
             edgecolors="k",
             linewidths=0.6,
