@@ -262,10 +262,11 @@ class HandShape:
         self, length_factors: ArrayLike = 1.0, radius_factors: ArrayLike = 1.0
     ) -> HandShape:
         """Phalanx lengths and radii multiplied by factors (> 0) broadcast to (5, 3)."""
+        factors = {}
         for name, f in (("length_factors", length_factors), ("radius_factors", radius_factors)):
             arr = np.asarray(f, float)
             try:
-                np.broadcast_to(arr, (5, 3))
+                factors[name] = np.broadcast_to(arr, (5, 3))
             except ValueError:
                 raise ValueError(
                     f"{name} must broadcast to (5, 3), got shape {arr.shape}"
@@ -274,8 +275,8 @@ class HandShape:
                 raise ValueError(f"{name} must be finite and > 0")
         return replace(
             self,
-            lengths=self.lengths * np.broadcast_to(np.asarray(length_factors, float), (5, 3)),
-            radii=self.radii * np.broadcast_to(np.asarray(radius_factors, float), (5, 3)),
+            lengths=self.lengths * factors["length_factors"],
+            radii=self.radii * factors["radius_factors"],
         )
 
     def mirrored(self) -> HandShape:
@@ -289,12 +290,9 @@ class HandShape:
 
 
 def default_hand(palm_length: float = 100.0, side: Literal["right", "left"] = "right") -> HandShape:
-    """The anthropometric default hand with the given palm length (px, > 0)."""
-    if side not in ("right", "left"):
-        raise ValueError(f"side must be 'right' or 'left', not {side!r}")
+    """The anthropometric default hand with the given palm length (px, > 0; checked with
+    ``side`` by :class:`HandShape`)."""
     p = float(palm_length)
-    if not (math.isfinite(p) and p > 0):
-        raise ValueError(f"palm_length must be a finite number > 0 px, got {palm_length!r}")
     return HandShape(
         palm_length=p,
         lengths=_default_lengths() * p,

@@ -582,8 +582,8 @@ def lift_chain(
     grid[rows - rows[0]] = pts
     bound = config.observation_bound
     limit = max_length if max_length is not None else config.max_length
-    seen = np.isfinite(pts).all(axis=-1)
-    if limit is None and not (seen[:, 1:] & seen[:, :-1]).any():
+    visible = np.isfinite(pts).all(axis=-1)
+    if limit is None and not (visible[:, 1:] & visible[:, :-1]).any():
         raise ValueError(
             f"{name}: no bone observed (both its ends in one frame) and no max_length: "
             "nothing bounds the lengths"

@@ -310,14 +310,6 @@ def _keypoints_json(ref: HandRefinement, refined) -> tuple[dict, str]:
     return doc, buf.getvalue()
 
 
-def _runs(flags: NDArray[np.bool_]) -> list[tuple[int, int]]:
-    """The (first, last) index of each run of True in ``flags`` (T,)."""
-    padded = np.concatenate([[False], np.asarray(flags, bool), [False]])
-    starts = np.flatnonzero(padded[1:] & ~padded[:-1])
-    ends = np.flatnonzero(~padded[1:] & padded[:-1]) - 1
-    return list(zip(starts.tolist(), ends.tolist(), strict=True))
-
-
 def _plot(
     path: Path,
     ref: HandRefinement,
@@ -333,6 +325,7 @@ def _plot(
     from matplotlib.patches import Patch
 
     from .output import atomic_path, figure
+    from .viz import flag_runs
 
     fig, axes = figure(5, 3, figsize=(11, 11.5), sharex=True, layout="constrained")
     T = len(ref.fingers[0].regions)
@@ -346,7 +339,7 @@ def _plot(
         rejected = np.zeros(T, bool) if ft.rejected is None else np.asarray(ft.rejected, bool)
         for j in range(3):
             ax = axes[f, j]
-            for a, b in _runs(unseen):
+            for a, b in flag_runs(unseen):
                 ax.axvspan(a - 0.5, b + 0.5, color="0.5", alpha=0.15, lw=0)
                 shown.add("unseen")
             if rejected.any():

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .hand import POSE_SIZE, HandShape, finger_segments, keypoints, palm_plate, palm_rotation
+from .hand import HandShape, _as_batch, finger_segments, keypoints, palm_plate, palm_rotation
 
 __all__ = [
     "Window",
@@ -95,12 +95,12 @@ def image_window(width: int, height: int, step: int = 1) -> Window:
     return Window(0.0, 0.0, -(-width // step), -(-height // step), float(step))
 
 
-def _finite_poses(poses: ArrayLike) -> NDArray[np.float64]:
-    """``poses`` as (N, 25) float; ValueError for another shape or a pose with NaN/inf
-    (which no pixel grid can hold)."""
-    p = np.atleast_2d(np.asarray(poses, dtype=float))
-    if p.ndim != 2 or p.shape[1] != POSE_SIZE:
-        raise ValueError(f"poses must be ({POSE_SIZE},) or (N, {POSE_SIZE}), got {np.shape(poses)}")
+def _finite_poses(poses: ArrayLike, *, empty: bool = True) -> NDArray[np.float64]:
+    """``poses`` as (N, 25) float (:func:`artipose.hand` checks the shape); ValueError for
+    a pose with NaN/inf, which no pixel grid can hold, and with ``empty`` False for none."""
+    p, _ = _as_batch(poses)
+    if not empty and len(p) == 0:
+        raise ValueError("poses: no pose to hold")
     bad = ~np.isfinite(p).all(axis=1)
     if bad.any():
         raise ValueError(f"poses: pose {int(np.flatnonzero(bad)[0])} has NaN or inf values")
@@ -112,9 +112,7 @@ def batch_window(
 ) -> Window:
     """A window on the integer-spaced grid (spacing ``step``) that holds every candidate's
     palm and fingers."""
-    p = _finite_poses(poses)
-    if len(p) == 0:
-        raise ValueError("poses: no pose to hold")
+    p = _finite_poses(poses, empty=False)
     kp = keypoints(shape, p)
     plate = palm_plate(shape, p)
     pts = np.concatenate([kp[..., :2].reshape(-1, 2), plate[..., :2].reshape(-1, 2)])
@@ -126,9 +124,7 @@ def palm_window(
 ) -> Window:
     """:func:`batch_window` for the palm plates alone: the same grid points (the grid is
     anchored at multiples of ``step``), with as wide a border around every plate."""
-    p = _finite_poses(poses)
-    if len(p) == 0:
-        raise ValueError("poses: no pose to hold")
+    p = _finite_poses(poses, empty=False)
     plate = palm_plate(shape, p)
     return _window_around(shape, plate[..., :2].reshape(-1, 2), step, margin)
 

@@ -602,10 +602,8 @@ def initial_region(
     names = problem.layout.names
     for what, v in (("lower", lower), ("upper", upper)):
         if not np.isfinite(v).all():
-            bad = names[int(np.flatnonzero(~np.isfinite(v))[0])]
-            raise ValueError(
-                f"initial {what} bound of {bad} is {v[names.index(bad)]}: bounds must be finite"
-            )
+            i = int(np.flatnonzero(~np.isfinite(v))[0])
+            raise ValueError(f"initial {what} bound of {names[i]} is {v[i]}: bounds must be finite")
     if (lower > upper).any():
         bad = names[int(np.flatnonzero(lower > upper)[0])]
         raise ValueError(f"initial lower bound above upper bound ({bad})")

@@ -680,7 +680,7 @@ def _plot_errors(
         fig.savefig(tmp, dpi=110, format="png")
 
 
-def _plot_fit(path: Path, fit: NDArray[np.float64], statuses: Sequence[str], title: str) -> None:
+def _plot_fit(path: Path, fit: NDArray[np.float64], title: str) -> None:
     """Per-frame disagreement share of the smoothed path (:func:`path_disagreement`),
     the :data:`FIT_WARNING` line, frames above it marked."""
     from .output import atomic_path, figure
@@ -861,7 +861,7 @@ def run_track(
     write_json(out / "poses.json", pj)
     written.append("poses.json")
     if np.isfinite(fit).any():
-        _plot_fit(out / "fit.png", fit, [fr.status for fr in track.frames], title)
+        _plot_fit(out / "fit.png", fit, title)
         written.append("fit.png")
 
     metrics = None

@@ -401,14 +401,12 @@ def plot_beam_tree(
         if len(frame_numbers) != n:
             raise ValueError(f"frame_numbers: {len(frame_numbers)} for {n} frames")
         xs = np.asarray(frame_numbers, dtype=np.float64)
-    # ranks[k][i]: the row of hypothesis i of frame k (its place in the beam)
-    ranks: list[NDArray[np.intp]] = []
+    # hypothesis i of a frame is drawn in row i (its place in the beam)
     probs: list[NDArray[np.float64]] = []
     for hyps in tree:
         post = np.array([float(p) for p, _ in hyps], dtype=np.float64)
         total = post.sum()
         probs.append(post / total if total > 0 else np.full(len(post), 1.0 / len(post)))
-        ranks.append(np.arange(len(post)))
     beam = max(len(h) for h in tree)
 
     # every edge, segment and marker with the index of the frame it ends at, so that each
@@ -422,11 +420,11 @@ def plot_beam_tree(
             if parent is None:
                 fresh = True
                 continue
-            edges.append(((xs[k - 1], ranks[k - 1][parent]), (xs[k], ranks[k][i])))
+            edges.append(((xs[k - 1], parent), (xs[k], i)))
             edge_k.append(k)
         if fresh:
             reinit.append(k)
-    best_y = np.array([ranks[k][best_path[k]] for k in range(n)], dtype=np.float64)
+    best_y = np.asarray(best_path, dtype=np.float64)
     segment_k = [k for k in range(1, n) if tree[k][best_path[k]][1] is not None]
     best_segments = [((xs[k - 1], best_y[k - 1]), (xs[k], best_y[k])) for k in segment_k]
 
@@ -440,7 +438,7 @@ def plot_beam_tree(
     shrink = min(1.0, math.sqrt(60.0 / per_row))  # smaller markers for long rows
     pk = np.concatenate([np.full(len(h), k) for k, h in enumerate(tree)])
     px = xs[pk]
-    py = np.concatenate(ranks).astype(np.float64)
+    py = np.concatenate([np.arange(len(h)) for h in tree]).astype(np.float64)
     pp = np.concatenate(probs)
     edge_k_arr = np.asarray(edge_k, dtype=np.intp)
     segment_k_arr = np.asarray(segment_k, dtype=np.intp)

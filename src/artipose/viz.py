@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .output import atomic_path, figure
 
@@ -36,6 +36,14 @@ def _label(name: str) -> str:
 def _save(fig, path: str | os.PathLike[str]) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
+
+
+def flag_runs(flags: ArrayLike) -> list[tuple[int, int]]:
+    """The (first, last) index of each run of True in ``flags`` (T,)."""
+    padded = np.concatenate([[False], np.asarray(flags, bool), [False]])
+    starts = np.flatnonzero(padded[1:] & ~padded[:-1])
+    ends = np.flatnonzero(~padded[1:] & padded[:-1]) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 def _log_ticks(low: float, high: float, most: int = 7) -> list[float]:
@@ -95,14 +103,11 @@ def plot_ranges(
 
     for j, name in enumerate(names):
         ax = axes[place(j)]
-        if unobserved is not None and np.any(unobserved[:, j]):
-            hidden = np.concatenate([[False], np.asarray(unobserved[:, j], bool), [False]])
-            starts = np.flatnonzero(hidden[1:] & ~hidden[:-1])
-            ends = np.flatnonzero(~hidden[1:] & hidden[:-1])
-            for n, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        if unobserved is not None:
+            for n, (a, b) in enumerate(flag_runs(unobserved[:, j])):
                 ax.axvspan(
                     frames[a] - 0.5,
-                    frames[b - 1] + 0.5,
+                    frames[b] + 0.5,
                     color="0.5",
                     alpha=0.18,
                     lw=0,
