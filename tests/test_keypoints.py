@@ -419,8 +419,8 @@ def test_missing_file_and_folder(tmp_path):
         read_keypoints(tmp_path / "nope.json")
     assert "no such file" in one_line(err, tmp_path / "nope.json")
     with pytest.raises(InputError) as err:
-        read_keypoints(tmp_path)
-    assert "directory" in one_line(err, tmp_path)
+        read_keypoints(tmp_path)  # a folder is OpenPose's or MMPose's files, one per frame
+    assert "no .json files in the folder" in one_line(err, tmp_path)
 
 
 def test_normalised_coordinates_without_image_size(tmp_path):
@@ -670,17 +670,17 @@ def test_world_landmarks_read_as_image_points_are_refused(tmp_path):
     [
         (
             {"version": 1.3, "people": [{"pose_keypoints_2d": [1.0, 2.0, 0.9] * 25}]},
-            "looks like OpenPose output",
+            "looks like OpenPose output: --format openpose",
         ),
         (
             [{"frame_id": 0, "instances": [{"keypoints": [[1, 2]] * 17}]}],
-            "looks like MMPose's inferencer output",
+            "looks like MMPose's predictions: --format mmpose",
         ),
     ],
 )
-def test_other_tools_files_are_named(tmp_path, doc, fragment):
+def test_other_tools_files_read_as_mediapipe_are_named(tmp_path, doc, fragment):
     path = write(tmp_path, "other.json", doc)
-    assert fragment in refusal(path)
+    assert fragment in refusal(path, format="mediapipe")
 
 
 def test_coco_results_with_file_names_as_image_ids(tmp_path):
@@ -759,3 +759,270 @@ def test_a_handedness_object_that_names_no_hand_is_an_error(tmp_path):
         frame["handedness"] = [{"category_name": "hand", "score": 0.9}]
     path = write(tmp_path, "odd.json", doc)
     assert "names no hand (expected 'Left' or 'Right'" in refusal(path, part="right_hand")
+
+
+# ------------------------------------------------------------------------------ OpenPose
+
+
+def flat_triples(row, conf) -> list[float]:
+    """``[x, y, c] * K`` as OpenPose writes them: ``0, 0, 0`` for a point it missed."""
+    out: list[float] = []
+    for (u, v), c in zip(row, conf, strict=True):
+        out += [0.0, 0.0, 0.0] if c == 0 else [float(u), float(v), float(c)]
+    return out
+
+
+def openpose_frame(people: list[dict]) -> dict:
+    """One ``--write_json`` file: every key OpenPose writes, the unused ones empty."""
+    full = []
+    for p in people:
+        person = {
+            "person_id": [-1],
+            "pose_keypoints_2d": [],
+            "face_keypoints_2d": [],
+            "hand_left_keypoints_2d": [],
+            "hand_right_keypoints_2d": [],
+            "pose_keypoints_3d": [],
+            "face_keypoints_3d": [],
+            "hand_left_keypoints_3d": [],
+            "hand_right_keypoints_3d": [],
+        }
+        person.update(p)
+        full.append(person)
+    return {"version": 1.3, "people": full}
+
+
+def write_openpose(folder, frames: dict[int, list[dict]], name: str = "clip2") -> str:
+    folder.mkdir(exist_ok=True)
+    for n, people in frames.items():
+        (folder / f"{name}_{n:012d}_keypoints.json").write_text(json.dumps(openpose_frame(people)))
+    return str(folder)
+
+
+def test_openpose_folder_reads_each_part_by_frame_number(tmp_path):
+    """A --write_json folder: frames from the files' numbers (a missing file is a gap, the
+    name's own digits are not the frame), the body's 25 points, either hand's 21, points
+    at confidence 0 unobserved, the first person by default and another by --person."""
+    rng = np.random.default_rng(40)
+    numbers = [0, 1, 2, 4, 5]
+    body = random_points(rng, 5, 25)
+    left, right = random_points(rng, 5, 21), random_points(rng, 5, 21)
+    other = random_points(rng, 5, 25)
+    conf = rng.uniform(0.2, 1.0, (5, 25))
+    conf[2, 7] = 0.0  # the left wrist missed in one frame
+    hand_conf = rng.uniform(0.2, 1.0, (5, 21))
+    frames = {}
+    for t, n in enumerate(numbers):
+        people = [
+            {
+                "pose_keypoints_2d": flat_triples(body[t], conf[t]),
+                "hand_left_keypoints_2d": flat_triples(left[t], hand_conf[t]),
+                "hand_right_keypoints_2d": flat_triples(right[t], hand_conf[t]),
+            }
+        ]
+        if t % 2:  # a second person in some frames
+            people.append({"pose_keypoints_2d": flat_triples(other[t], np.ones(25))})
+        frames[n] = people
+    folder = write_openpose(tmp_path / "json", frames)
+    (tmp_path / "json" / "frame.png").write_bytes(b"not json")  # other files are ignored
+    kp = read_keypoints(folder)
+    assert kp.format == "openpose" and kp.count == 25
+    np.testing.assert_array_equal(kp.frames, numbers)
+    want = body.copy()
+    want[2, 7] = np.nan
+    np.testing.assert_allclose(kp.points, want)
+    np.testing.assert_allclose(kp.confidence[conf > 0], conf[conf > 0])
+    assert kp.crowded == 2
+    for part, truth in (("left_hand", left), ("right_hand", right)):
+        hand_kp = read_keypoints(folder, part=part)
+        assert hand_kp.count == 21
+        np.testing.assert_allclose(hand_kp.points, truth)
+    second = read_keypoints(folder, person=1)
+    np.testing.assert_array_equal(second.frames, [1, 4])
+    np.testing.assert_allclose(second.points, other[[1, 3]])
+    low = read_keypoints(folder, min_confidence=0.5)
+    assert np.array_equal(np.isnan(low.points[..., 0]), (conf < 0.5) | (conf == 0))
+
+
+def test_openpose_single_file_list_of_frames_and_old_keys(tmp_path):
+    """One file is one frame, numbered by its name; a list of frame objects is read in
+    order (or by their frame key); OpenPose before 1.2 wrote ``pose_keypoints``."""
+    rng = np.random.default_rng(41)
+    pts = random_points(rng, 3, 18)
+    one = write(
+        tmp_path,
+        "clip_000000000007_keypoints.json",
+        openpose_frame([{"pose_keypoints_2d": flat_triples(pts[0], np.ones(18))}]),
+    )
+    kp = read_keypoints(one)
+    assert kp.format == "openpose" and list(kp.frames) == [7] and kp.count == 18
+    np.testing.assert_allclose(kp.points[0], pts[0])
+    frames = [
+        {"frame": 3 * t, "people": [{"pose_keypoints": flat_triples(p, np.ones(18))}]}
+        for t, p in enumerate(pts)
+    ]
+    listed = read_keypoints(write(tmp_path, "all.json", frames))
+    assert list(listed.frames) == [0, 3, 6]
+    np.testing.assert_allclose(listed.points, pts)
+
+
+def test_openpose_people_without_the_part_and_tracking_ids(tmp_path):
+    """A person OpenPose found no hand for (empty or all zeros) is not counted for that
+    hand; --track-id follows the person_id of --tracking."""
+    rng = np.random.default_rng(42)
+    a, b = random_points(rng, 3, 21), random_points(rng, 3, 21)
+    body = random_points(rng, 1, 25)[0]
+    frames = {}
+    for t in range(3):
+        first = {"person_id": [5], "pose_keypoints_2d": flat_triples(body, np.ones(25))}
+        if t != 1:
+            first["hand_right_keypoints_2d"] = flat_triples(a[t], np.ones(21))
+        elif t == 1:
+            first["hand_right_keypoints_2d"] = [0.0] * 63  # found no hand
+        second = {"person_id": [9], "hand_right_keypoints_2d": flat_triples(b[t], np.ones(21))}
+        frames[t] = [first, second] if t != 2 else [second, first]  # order changes
+    folder = write_openpose(tmp_path / "json", frames)
+    by_place = read_keypoints(folder, part="right_hand")
+    np.testing.assert_allclose(by_place.points, [a[0], b[1], b[2]])
+    nine = read_keypoints(folder, part="right_hand", track_id=9)
+    np.testing.assert_allclose(nine.points, b)
+    five = read_keypoints(folder, part="right_hand", track_id="5")
+    np.testing.assert_array_equal(five.frames, [0, 2])
+    np.testing.assert_allclose(five.points, a[[0, 2]])
+    assert "no detection has person_id 3 (the file has 5, 9)" in refusal(
+        folder, part="right_hand", track_id=3
+    )
+
+
+@pytest.mark.parametrize(
+    ("make", "fragment"),
+    [
+        (  # OpenPose run without --hand: the hand keys are empty
+            lambda pts: {0: [{"pose_keypoints_2d": flat_triples(pts[0], np.ones(25))}]},
+            "no person has right keypoints",
+        ),
+        (  # --keypoint_scale 3: coordinates in [0, 1]
+            lambda pts: {
+                0: [{"hand_right_keypoints_2d": flat_triples(pts[0, :21] / 640, np.ones(21))}]
+            },
+            "look normalised",
+        ),
+    ],
+)
+def test_openpose_files_it_cannot_read(tmp_path, make, fragment):
+    rng = np.random.default_rng(43)
+    folder = write_openpose(tmp_path / "json", make(random_points(rng, 1, 25)))
+    assert fragment in refusal(folder, part="right_hand")
+
+
+def test_folder_of_files_that_are_not_per_frame_outputs(tmp_path):
+    """Two files of one frame, a file with no number, or a MediaPipe file in a folder."""
+    frame = openpose_frame([{"pose_keypoints_2d": [1.0, 2.0, 1.0] * 25}])
+    twice = tmp_path / "twice"
+    twice.mkdir()
+    for name in ("a_000000000001_keypoints.json", "b_1_keypoints.json"):
+        (twice / name).write_text(json.dumps(frame))
+    assert "are both frame 1" in refusal(twice)
+    unnumbered = tmp_path / "unnumbered"
+    unnumbered.mkdir()
+    (unnumbered / "pose.json").write_text(json.dumps(frame))
+    with pytest.raises(InputError, match="no frame number in the file name"):
+        read_keypoints(unnumbered)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "0001.json").write_text(json.dumps(mediapipe_doc(np.ones((1, 21, 2)), size=None)))
+    with pytest.raises(InputError, match="neither OpenPose's frame"):
+        read_keypoints(other)
+    (twice / "b_1_keypoints.json").unlink()
+    assert "a folder is read as OpenPose's or MMPose's" in refusal(twice, format="coco")
+
+
+# ------------------------------------------------------------------------------ MMPose
+
+
+def mmpose_instances(points, scores) -> list[dict]:
+    return [
+        {
+            "keypoints": [[float(u), float(v)] for u, v in p],
+            "keypoint_scores": [float(c) for c in s],
+            "bbox": [[0.0, 0.0, 100.0, 100.0]],
+            "bbox_score": 0.9,
+        }
+        for p, s in zip(points, scores, strict=True)
+    ]
+
+
+def test_mmpose_video_file_and_demo_file(tmp_path):
+    """The inferencer's video file (frame_id from 0) and the demo's instance_info; a
+    frame with no instance is a gap; scores are the confidence."""
+    rng = np.random.default_rng(44)
+    pts = random_points(rng, 4, 17)
+    scores = rng.uniform(0.1, 1.0, (4, 17))
+    video = [
+        {
+            "frame_id": t,
+            "instances": [] if t == 2 else mmpose_instances(pts[t : t + 1], scores[t : t + 1]),
+        }
+        for t in range(4)
+    ]
+    kp = read_keypoints(write(tmp_path, "clip.json", video))
+    assert kp.format == "mmpose" and list(kp.frames) == [0, 1, 3]
+    np.testing.assert_allclose(kp.points, pts[[0, 1, 3]])
+    np.testing.assert_allclose(kp.confidence, scores[[0, 1, 3]])
+    demo = {"meta_info": {"dataset_name": "coco"}, "instance_info": video}
+    low = read_keypoints(write(tmp_path, "demo.json", demo), min_confidence=0.5)
+    assert np.array_equal(np.isnan(low.points[..., 0]), scores[[0, 1, 3]] < 0.5)
+
+
+def test_mmpose_wholebody_hands_hand_models_and_per_image_folders(tmp_path):
+    """133 points are cut as COCO-WholeBody (body 0-16, left hand 91-111, right hand
+    112-132); a hand model's 21 are the hand; per-image files in a folder are numbered
+    by their names; a body model has no hands."""
+    rng = np.random.default_rng(45)
+    whole = random_points(rng, 3, 133)
+    ones = np.ones((1, 133))
+    folder = tmp_path / "preds"
+    folder.mkdir()
+    for t in range(3):
+        (folder / f"frame_{10 + t:04d}.json").write_text(
+            json.dumps(mmpose_instances(whole[t : t + 1], ones))
+        )
+    for part, cut in (
+        ("body", slice(0, 17)),
+        ("left_hand", slice(91, 112)),
+        ("right_hand", slice(112, 133)),
+    ):
+        kp = read_keypoints(folder, part=part)
+        assert kp.format == "mmpose" and list(kp.frames) == [10, 11, 12]
+        np.testing.assert_allclose(kp.points, whole[:, cut])
+    hands = random_points(rng, 2, 21)
+    video = [
+        {"frame_id": t, "instances": mmpose_instances(hands[t : t + 1], np.ones((1, 21)))}
+        for t in range(2)
+    ]
+    path = write(tmp_path, "hand.json", video)
+    np.testing.assert_allclose(read_keypoints(path, part="left_hand").points, hands)
+    body = [
+        {"frame_id": 0, "instances": mmpose_instances(random_points(rng, 1, 17), np.ones((1, 17)))}
+    ]
+    assert "17 keypoints, a body model's" in refusal(
+        write(tmp_path, "b.json", body), part="right_hand"
+    )
+
+
+def test_mmpose_instances_by_place_and_by_track_id(tmp_path):
+    rng = np.random.default_rng(46)
+    a, b = random_points(rng, 3, 17), random_points(rng, 3, 17)
+    video = []
+    for t in range(3):
+        pair = mmpose_instances(np.stack([a[t], b[t]]), np.ones((2, 17)))
+        pair[0]["track_id"], pair[1]["track_id"] = 1, 2
+        video.append({"frame_id": t, "instances": pair[::-1] if t == 1 else pair})
+    path = write(tmp_path, "tracked.json", video)
+    kp = read_keypoints(path)
+    assert kp.crowded == 3
+    np.testing.assert_allclose(kp.points, [a[0], b[1], a[2]])
+    np.testing.assert_allclose(read_keypoints(path, track_id=2).points, b)
+    assert "no detection has track_id 7" in refusal(path, track_id=7)
+    bad = [{"frame_id": 0, "instances": [{"keypoints": [[1.0, "2"]] * 17}]}]
+    assert "'keypoints' must be a list of [x, y] pairs" in refusal(write(tmp_path, "bad.json", bad))

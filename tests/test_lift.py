@@ -311,6 +311,19 @@ def test_skeleton_chains_use_the_formats_published_indices():
     assert body.indices("coco", chains["left_arm"]) == (5, 7, 9)
     assert body.indices("coco", chains["right_leg"]) == (12, 14, 16)
     assert body.layout_for(33) == "mediapipe_pose" and body.layout_for(17) == "coco"
+    # OpenPose (output.md's BODY_25, COCO and MPI figures) and Halpe (AlphaPose's 26)
+    assert body.indices("openpose_body25", chains["left_arm"]) == (5, 6, 7)
+    assert body.indices("openpose_body25", chains["right_leg"]) == (9, 10, 11)
+    assert body.indices("openpose_coco18", chains["right_arm"]) == (2, 3, 4)
+    assert body.indices("openpose_coco18", chains["left_leg"]) == (11, 12, 13)
+    assert body.indices("openpose_mpi15", chains["left_leg"]) == (11, 12, 13)
+    assert body.indices("halpe26", chains["left_arm"]) == (5, 7, 9)
+    assert [body.layout_for(n) for n in (25, 18, 15, 26)] == [
+        "openpose_body25",
+        "openpose_coco18",
+        "openpose_mpi15",
+        "halpe26",
+    ]
     for sk in (hand_sk, body):  # every chain is cut from every layout, and has a table
         tables = load_constraints(sk)
         for layout in sk.layouts:
@@ -815,3 +828,83 @@ def test_lift_refuses_keypoints_with_no_observed_point():
     )
     with pytest.raises(ValueError, match="no keypoint is observed"):
         lift(kp, "hand")
+
+
+def test_lift_body_from_openpose_folder_and_hand_from_mmpose(tmp_path, capsys):
+    """OpenPose's --write_json folder (BODY_25, one file per frame, a frame's file
+    missing) and MMPose's wholebody video predictions (the right hand cut from the 133
+    points): the bounds hold the true lengths and every frame's true depth pattern."""
+    T, bound = 10, 1.0
+    rng = np.random.default_rng(8)
+    kp3, _ = body_sequence(T, 8)
+    sk = SKELETONS["body"]
+    coco = {name: k for k, name in enumerate(sk.layouts["coco"])}
+    body25 = sk.layouts["openpose_body25"]
+    pts = np.zeros((T, 25, 2))
+    for k, name in enumerate(body25):
+        if name in coco:
+            pts[:, k] = kp3[:, coco[name], :2]
+        else:  # neck, mid hip, feet: not in the skeleton's chains
+            pts[:, k] = kp3[:, coco["left_shoulder"], :2] + [10.0 + k, 30.0]
+    pts += rng.uniform(-0.999 * bound, 0.999 * bound, pts.shape)
+    folder = tmp_path / "openpose"
+    folder.mkdir()
+    for t in range(T):
+        if t == 3:
+            continue  # OpenPose wrote no file for this frame: a gap
+        flat = [float(c) for u, v in pts[t] for c in (u, v, 0.8)]
+        doc = {"version": 1.3, "people": [{"person_id": [-1], "pose_keypoints_2d": flat}]}
+        (folder / f"walk_{t:012d}_keypoints.json").write_text(json.dumps(doc))
+    out = tmp_path / "body"
+    code = main(["lift", str(folder), "--skeleton", "body", "--out", str(out), "--noise", "1"])
+    assert code == 0, capsys.readouterr().err
+    assert "(openpose, openpose_body25)" in capsys.readouterr().out
+    result = json.loads((out / "lift.json").read_text())
+    assert result["format"] == "openpose" and result["layout"] == "openpose_body25"
+    for c in result["chains"]:
+        chain = next(ch for ch in sk.chains if ch.name == c["name"])
+        idx = [coco[j] for j in chain.joints]
+        true_len = np.linalg.norm(np.diff(kp3[0, idx], axis=0), axis=-1)
+        for bone, r in zip(c["bones"], true_len, strict=True):
+            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (c["name"], bone, r)
+        truth = patterns_of(kp3[:, idx])
+        for t, fr in enumerate(c["frames"]):
+            assert truth[t] in fr["hypotheses"]
+            assert fr["observed"] == (t != 3)
+
+    shape, poses, hand3 = hand_sequence(T, 9)
+    whole = rng.uniform(0.0, 600.0, (T, 133, 2))  # body, feet, face, left hand: elsewhere
+    whole[:, 112:133] = hand3[..., :2] + rng.uniform(-0.999 * bound, 0.999 * bound, (T, 21, 2))
+    video = [
+        {
+            "frame_id": t,
+            "instances": [
+                {
+                    "keypoints": whole[t].tolist(),
+                    "keypoint_scores": [0.9] * 133,
+                    "bbox": [[0.0, 0.0, 640.0, 480.0]],
+                    "bbox_score": 0.95,
+                }
+            ],
+        }
+        for t in range(T)
+    ]
+    path = tmp_path / "wholebody.json"
+    path.write_text(json.dumps(video))
+    out = tmp_path / "hand"
+    code = main(
+        ["lift", str(path), "--skeleton", "hand", "--out", str(out), "--noise", "1"]
+        + ["--max-boxes", "600", "--quiet"]
+    )
+    assert code == 0, capsys.readouterr().err
+    result = json.loads((out / "lift.json").read_text())
+    assert result["format"] == "mmpose" and result["selection"]["part"] == "right_hand"
+    hand_sk = SKELETONS["hand"]
+    for c in result["chains"]:
+        chain = next(ch for ch in hand_sk.chains if ch.name == c["name"])
+        idx = list(hand_sk.indices("hand21", chain))
+        true_len = np.linalg.norm(np.diff(hand3[0, idx], axis=0), axis=-1)
+        for bone, r in zip(c["bones"], true_len, strict=True):
+            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (c["name"], bone, r)
+        truth = patterns_of(hand3[:, idx])
+        assert all(truth[t] in fr["hypotheses"] for t, fr in enumerate(c["frames"]))

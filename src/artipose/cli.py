@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import __version__
+from .keypoints import FORMATS as KEYPOINT_FORMATS
 
 __all__ = ["main"]
 
@@ -1123,20 +1124,29 @@ def _parser() -> argparse.ArgumentParser:
         "lift",
         help="3-D bone lengths, joint angles and depth flips from 2-D keypoints",
         description="Stage 2 alone on the 2-D keypoints of another detector (MediaPipe hand or "
-        "pose landmarks as JSON, COCO or COCO-WholeBody keypoint JSON), under an orthographic "
+        "pose landmarks as JSON, COCO or COCO-WholeBody keypoint JSON, OpenPose's or MMPose's "
+        "output), under an orthographic "
         "camera: guaranteed bounds on every bone length (px) and, per frame, on every joint "
         "angle, and every depth-flip pattern still consistent with the constraints. Writes "
         "lift.json, lengths.csv, angles.csv, hypotheses.csv, lengths.png and angles.png into "
         "DIR.",
     )
-    lift.add_argument("keypoints", metavar="KEYPOINTS", help="the keypoint JSON file")
     lift.add_argument(
-        "--skeleton", required=True, metavar="NAME", help="hand (21 points) or body (33 or 17)"
+        "keypoints",
+        metavar="KEYPOINTS",
+        help="the keypoint JSON file, or a folder of JSON files, one per frame (OpenPose, MMPose)",
+    )
+    lift.add_argument(
+        "--skeleton",
+        required=True,
+        metavar="NAME",
+        help="hand (21 points) or body (MediaPipe's 33, COCO's 17, Halpe's 26, OpenPose's 25, "
+        "18 or 15)",
     )
     lift.add_argument("--out", required=True, metavar="DIR", help="output folder")
     lift.add_argument(
         "--format",
-        choices=("auto", "mediapipe", "coco", "coco-wholebody"),
+        choices=KEYPOINT_FORMATS,
         default="auto",
         help="the file's format (default: detected from its content)",
     )
@@ -1182,8 +1192,8 @@ def _parser() -> argparse.ArgumentParser:
         "--hand",
         choices=("right", "left"),
         default="right",
-        help="COCO-WholeBody: which hand's keypoints; MediaPipe with several hands: the "
-        "handedness label to pick (default right)",
+        help="COCO-WholeBody, OpenPose, MMPose wholebody: which hand's keypoints; MediaPipe "
+        "with several hands: the handedness label to pick (default right)",
     )
     lift.add_argument(
         "--person",
@@ -1197,8 +1207,9 @@ def _parser() -> argparse.ArgumentParser:
         "--track-id",
         default=None,
         metavar="ID",
-        help="COCO formats from a tracker (PoseTrack and the like): the annotations with "
-        "this track_id, one person followed from frame to frame, instead of --person",
+        help="a tracker's output (COCO's track_id, as PoseTrack writes it; OpenPose's "
+        "person_id; MMPose's track_id): the detections with this id, one person followed "
+        "from frame to frame, instead of --person",
     )
     lift.add_argument(
         "--max-boxes",

@@ -1,4 +1,5 @@
-"""Reading 2-D keypoints that another detector produced: MediaPipe JSON, COCO, COCO-WholeBody.
+"""Reading 2-D keypoints that another detector produced: MediaPipe JSON, COCO,
+COCO-WholeBody, OpenPose and MMPose.
 
 Every reader returns a :class:`Keypoints`: image points ``(T, K, 2)`` in px (``u`` to
 the right, ``v`` down, as in the image), NaN where a point is not observed, a confidence
@@ -53,6 +54,26 @@ Formats
     hand 21, right hand 21). ``part`` picks the body or one hand; a person whose hand is
     marked ``lefthand_valid: false`` / ``righthand_valid: false`` or is all zeros is not
     counted for that hand (as a body with ``num_keypoints`` 0 is not for the body).
+``openpose``
+    OpenPose's ``--write_json`` output: a folder of files ``NAME_000000000012_keypoints.json``
+    (the frame number is the last number of the name), one file, or a list of its frame
+    objects. A frame is ``{"version": .., "people": [{"pose_keypoints_2d": [x, y, c, ...],
+    "hand_left_keypoints_2d": [...], "hand_right_keypoints_2d": [...], ...}]}`` in px;
+    ``part`` picks the body (BODY_25, COCO's 18 or MPI's 15 points, as the model gave) or
+    a hand (21 points, MediaPipe's order), the person's own left or right. A point with
+    confidence 0 (written ``0, 0, 0``) is unobserved; a person whose part is empty or all
+    zeros is not counted for ``person``. ``track_id`` is the ``person_id`` that OpenPose's
+    ``--tracking`` writes. Coordinates written normalised (``--keypoint_scale`` 3 or 4)
+    are refused.
+``mmpose``
+    MMPose's predictions: the inferencer's file for a video ``[{"frame_id": N,
+    "instances": [...]}, ...]``, its demos' ``{"meta_info": .., "instance_info": [...]}``,
+    or its per-image files (a list of instances; a folder of them is numbered by their
+    names). An instance holds ``keypoints`` ``[[x, y], ...]`` in px and
+    ``keypoint_scores``; the model is known by the count: 133 a wholebody model (cut as
+    COCO-WholeBody by ``part``), 21 a hand model (which hand it is is not written: the
+    ``person``-th instance is taken), 17 or 26 (Halpe) a body model. ``track_id`` is the
+    instances' ``track_id`` where a tracker wrote one.
 
 Every problem with the file is an :class:`~artipose.modelfile.InputError` whose message
 is one line, ``PATH: what is wrong``.
@@ -75,7 +96,7 @@ from .modelfile import InputError
 __all__ = ["FORMATS", "PARTS", "Keypoints", "read_keypoints", "detect_format"]
 
 #: The accepted file formats (``auto`` detects one of the others).
-FORMATS = ("auto", "mediapipe", "coco", "coco-wholebody")
+FORMATS = ("auto", "mediapipe", "coco", "coco-wholebody", "openpose", "mmpose")
 #: What to read from a file holding several parts.
 PARTS = ("body", "left_hand", "right_hand")
 
@@ -122,7 +143,7 @@ class Keypoints:
     path : str
         The file they were read from (for messages).
     format : str
-        ``"mediapipe"``, ``"coco"`` or ``"coco-wholebody"``.
+        ``"mediapipe"``, ``"coco"``, ``"coco-wholebody"``, ``"openpose"`` or ``"mmpose"``.
     points : (T, K, 2) float array
         Image points ``(u, v)`` in px; NaN where unobserved.
     confidence : (T, K) float array
@@ -203,7 +224,19 @@ def _number(value: Any) -> float:
 
 
 def detect_format(data: Any) -> str:
-    """The format of parsed JSON ``data``: ``mediapipe``, ``coco`` or ``coco-wholebody``."""
+    """The format of parsed JSON ``data``: ``mediapipe``, ``coco``, ``coco-wholebody``,
+    ``openpose`` or ``mmpose``."""
+    if isinstance(data, _Folder):
+        return _folder_format(data)
+    first = data[0] if isinstance(data, list) and data else None
+    if isinstance(data, dict) and "people" in data or isinstance(first, dict) and "people" in first:
+        return "openpose"
+    if isinstance(data, dict) and ("instance_info" in data or "instances" in data):
+        return "mmpose"
+    if isinstance(first, dict) and (
+        "instances" in first or ("keypoint_scores" in first and "image_id" not in first)
+    ):
+        return "mmpose"
     anns: Any = None
     if isinstance(data, dict) and "annotations" in data:
         anns = data["annotations"]
@@ -475,16 +508,10 @@ def _read_mediapipe(path: str, data: Any, part: str, person: int, min_conf: floa
 
 def _other_tool(obj: dict) -> str:
     """A hint naming the tool whose output ``obj`` (a frame or the file) looks like, or ''."""
-    if ("people" in obj and "version" in obj) or "pose_keypoints_2d" in obj:
-        return (
-            "; this looks like OpenPose output (people, pose_keypoints_2d), which is not "
-            "read: convert it to COCO keypoint results"
-        )
-    if "instances" in obj:
-        return (
-            "; this looks like MMPose's inferencer output (instances), which is not read: "
-            "convert it to COCO keypoint results"
-        )
+    if "people" in obj or "pose_keypoints_2d" in obj:
+        return "; this looks like OpenPose output: --format openpose (or auto)"
+    if "instances" in obj or "instance_info" in obj:
+        return "; this looks like MMPose's predictions: --format mmpose (or auto)"
     return ""
 
 
@@ -743,6 +770,302 @@ def _one_track(
     return picked
 
 
+# ------------------------------------------------------------------------------ folders
+
+
+@dataclass(frozen=True)
+class _Folder:
+    """The JSON files of a folder, one frame each (OpenPose's ``--write_json``, MMPose's
+    per-image predictions): ``(frame number, file name, content)`` by number."""
+
+    path: str
+    files: tuple[tuple[int, str, Any], ...]
+
+
+def _file_number(name: str) -> int | None:
+    """The frame number in a file name: its last run of digits (OpenPose writes
+    ``NAME_000000000012_keypoints.json``, MMPose the image's name), or None."""
+    stem = os.path.splitext(name)[0]
+    stem = stem[: -len("_keypoints")] if stem.endswith("_keypoints") else stem
+    runs = _DIGITS.findall(stem)
+    return int(runs[-1]) if runs else None
+
+
+def _load_folder(path: str) -> _Folder:
+    try:
+        names = sorted(
+            n for n in os.listdir(path) if n.lower().endswith(".json") and not n.startswith(".")
+        )
+    except OSError as err:
+        raise InputError(f"{path}: cannot read the folder ({err.strerror or err})") from None
+    if not names:
+        raise InputError(
+            f"{path}: no .json files in the folder (a folder is read as one file per frame, "
+            "as OpenPose's --write_json and MMPose's per-image predictions write them)"
+        )
+    numbered = []
+    for name in names:
+        number = _file_number(name)
+        if number is None:
+            raise InputError(
+                f"{os.path.join(path, name)}: no frame number in the file name (one file "
+                "per frame, numbered as OpenPose's NAME_000000000012_keypoints.json)"
+            )
+        numbered.append((number, name))
+    numbered.sort()
+    for (a, first), (b, second) in zip(numbered, numbered[1:], strict=False):
+        if a == b:
+            raise InputError(f"{path}: {first} and {second} are both frame {a}")
+    files = tuple((n, name, _load_json(os.path.join(path, name))) for n, name in numbered)
+    return _Folder(path, files)
+
+
+def _folder_format(folder: _Folder) -> str:
+    """``openpose`` or ``mmpose``, from the first file that is not an empty list."""
+    for _, name, data in folder.files:
+        if isinstance(data, dict) and "people" in data:
+            return "openpose"
+        if isinstance(data, list) and not data:
+            continue  # MMPose: an image with no detection
+        if isinstance(data, list) and all(isinstance(d, dict) and "keypoints" in d for d in data):
+            return "mmpose"
+        raise InputError(
+            f"{os.path.join(folder.path, name)}: neither OpenPose's frame (an object with "
+            "'people') nor MMPose's predictions for one image (a list of instances with "
+            "'keypoints'): a folder is read as one of those per frame"
+        )
+    return "mmpose"
+
+
+def _check_px(path: str, rows: list[tuple[int, list]], hint: str) -> None:
+    """Refuse coordinates that look normalised (90 % of them within ``[-1.5, 1.5]``):
+    OpenPose and MMPose give no image size to scale them by."""
+    raw = np.array([c for _, p in rows for x, y, _ in p for c in (x, y)], dtype=float)
+    raw = raw[np.isfinite(raw)]
+    if raw.size < 6:
+        return
+    unit = float(np.mean(np.abs(raw) <= 1.5))
+    if unit >= 0.9:
+        raise InputError(
+            f"{path}: the coordinates look normalised ({unit:.0%} within [-1, 1]){hint}; "
+            "lift needs px"
+        )
+
+
+def _pick(
+    path: str,
+    found: list[Any],
+    where: str,
+    ids: list[str | None],
+    track_id: int | str | None,
+) -> list[Any]:
+    """The detections of a frame that ``person`` indexes: all of them, or those whose id
+    (``ids``, None for none) is ``track_id``; two with that id are an error."""
+    if track_id is None:
+        return found
+    want = _id(track_id)
+    mine = [d for d, i in zip(found, ids, strict=True) if i == want]
+    if len(mine) > 1:
+        raise InputError(f"{path}: {where}: {len(mine)} detections have the id {want}")
+    return mine
+
+
+def _check_track(path: str, seen: set[str], track_id: int | str | None, key: str) -> None:
+    """After reading with ``track_id``: an error when no detection had an id, or none
+    had this one."""
+    if track_id is None:
+        return
+    if not seen:
+        raise InputError(
+            f"{path}: no detection has a '{key}' (a tracker's output has one); use --person instead"
+        )
+    want = _id(track_id)
+    if want not in seen:
+        known = sorted(seen, key=lambda t: (len(t), t))
+        shown = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
+        raise InputError(f"{path}: no detection has {key} {want} (the file has {shown})")
+
+
+# ------------------------------------------------------------------------------ OpenPose
+
+_OPENPOSE_KEYS = {  # per part: the key since OpenPose 1.2, and before it
+    "body": ("pose_keypoints_2d", "pose_keypoints"),
+    "left_hand": ("hand_left_keypoints_2d", "hand_left_keypoints"),
+    "right_hand": ("hand_right_keypoints_2d", "hand_right_keypoints"),
+}
+
+
+def _openpose_frames(path: str, data: Any) -> list[tuple[int, str, str, Any]]:
+    """``[(frame number, file, where, frame object), ...]`` of a folder of OpenPose files,
+    one file (one frame, numbered by its name) or a list of frames."""
+    if isinstance(data, _Folder):
+        return [(n, os.path.join(data.path, name), "", fr) for n, name, fr in data.files]
+    if isinstance(data, dict):
+        return [(_file_number(os.path.basename(path)) or 0, path, "", data)]
+    if not isinstance(data, list):
+        raise InputError(f"{path}: expected OpenPose's object with a 'people' list")
+    out = []
+    for pos, frame in enumerate(data):
+        where = f"frame {pos}: "
+        if not isinstance(frame, dict):
+            raise InputError(f"{path}: {where}expected an object with a 'people' list")
+        number = _frame_number(path, where[:-2], frame, pos)
+        out.append((number, path, f"frame {number}: ", frame))
+    return out
+
+
+def _person_id(person: dict) -> str | None:
+    """OpenPose's ``person_id`` (``[-1]`` unless ``--tracking`` set one) as text, or None."""
+    value = person.get("person_id")
+    if isinstance(value, list) and len(value) == 1:
+        value = value[0]
+    if value is None or isinstance(value, bool) or value == -1:
+        return None
+    return _id(value)
+
+
+def _read_openpose(
+    path: str,
+    data: Any,
+    part: str,
+    person: int,
+    min_conf: float,
+    track_id: int | str | None,
+) -> Keypoints:
+    keys = _OPENPOSE_KEYS[part]
+    rows = []
+    most = crowded = 0
+    written = False  # some person has the part's key with values
+    seen: set[str] = set()
+    for number, file, where, frame in _openpose_frames(path, data):
+        people = frame.get("people") if isinstance(frame, dict) else None
+        if not isinstance(people, list):
+            hint = " (a folder holds one OpenPose file per frame)" if file != path else ""
+            raise InputError(f"{file}: {where}expected OpenPose's 'people' list{hint}")
+        found, ids = [], []
+        for k, p in enumerate(people):
+            if not isinstance(p, dict):
+                raise InputError(f"{file}: {where}person {k} is not an object")
+            key = next((key for key in keys if key in p), None)
+            values = p.get(key) if key else None
+            if not values or (isinstance(values, list) and all(v == 0 for v in values)):
+                continue  # the part not detected for this person (or not asked of OpenPose)
+            written = True
+            found.append((k, key))
+            ids.append(_person_id(p))
+        seen.update(i for i in ids if i is not None)
+        found = _pick(file, found, where.rstrip(": ") or "the file", ids, track_id)
+        most = max(most, len(found))
+        crowded += len(found) > 1
+        if person >= len(found):
+            continue
+        k, key = found[person]
+        rows.append((number, _triples(file, f"{where}person {k}".strip(), people[k][key], key)))
+    _check_track(path, seen, track_id, "person_id")
+    if not written:
+        side = part.split("_")[0]
+        need = "with --hand" if part != "body" else "with the body (not --body 0)"
+        raise _NothingObserved(
+            f"{path}: no person has {side} keypoints ('{keys[0]}' is empty or missing "
+            f"everywhere; OpenPose writes them when run {need})"
+        )
+    if not rows and person > 0 and most > 0:
+        raise _no_detection(path, person, most, " people")
+    _check_px(path, rows, " (OpenPose's --keypoint_scale 3 or 4: keep its default 0, px)")
+    return _stack(path, "openpose", rows, min_conf, crowded)
+
+
+# ------------------------------------------------------------------------------ MMPose
+
+
+def _mmpose_frames(path: str, data: Any) -> list[tuple[int, str, str, Any]]:
+    """``[(frame number, file, where, instances), ...]`` of MMPose's predictions: the
+    inferencer's video file ``[{"frame_id", "instances"}, ...]``, its demo's ``{"meta_info",
+    "instance_info": [...]}``, one image's list of instances, or a folder of those."""
+    if isinstance(data, _Folder):
+        return [(n, os.path.join(data.path, name), "", d) for n, name, d in data.files]
+    if isinstance(data, dict) and "instance_info" in data:
+        data = data["instance_info"]
+    elif isinstance(data, dict) and "instances" in data:
+        data = [data]
+    if not isinstance(data, list):
+        raise InputError(
+            f"{path}: expected MMPose's predictions: a list of frames with 'instances', or "
+            "one image's list of instances"
+        )
+    if data and all(isinstance(d, dict) and "keypoints" in d for d in data):
+        return [(_file_number(os.path.basename(path)) or 0, path, "", data)]  # one image
+    out = []
+    for pos, frame in enumerate(data):
+        if not isinstance(frame, dict) or "instances" not in frame:
+            raise InputError(f"{path}: frame {pos}: expected an object with 'instances'")
+        number = _frame_number(path, f"frame {pos}", frame, pos)
+        out.append((number, path, f"frame {number}: ", frame["instances"]))
+    return out
+
+
+def _instance_points(
+    file: str, where: str, inst: dict, part: str
+) -> list[tuple[float, float, float]]:
+    """``(x, y, score)`` of the part of one MMPose instance (``keypoints`` ``[[x, y],
+    ...]``, ``keypoint_scores``), by the keypoint count: 133 a wholebody model (cut as
+    COCO-WholeBody), 21 a hand model, others a body model."""
+    kps, scores = inst.get("keypoints"), inst.get("keypoint_scores")
+    ok = isinstance(kps, list) and all(
+        isinstance(k, list)
+        and len(k) in (2, 3)
+        and all(isinstance(v, int | float) and not isinstance(v, bool) or v is None for v in k)
+        for k in kps
+    )
+    if not ok:
+        raise InputError(f"{file}: {where}: 'keypoints' must be a list of [x, y] pairs")
+    if scores is None:
+        scores = [k[2] if len(k) == 3 else 1.0 for k in kps]
+    if not isinstance(scores, list) or len(scores) != len(kps):
+        raise InputError(
+            f"{file}: {where}: 'keypoint_scores' must be a list of one number per keypoint"
+        )
+    pts = [(_number(k[0]), _number(k[1]), _number(c)) for k, c in zip(kps, scores, strict=True)]
+    if len(pts) == 133:
+        return pts[_WHOLEBODY_SLICES[part]]
+    if part != "body" and len(pts) != 21:
+        raise InputError(
+            f"{file}: {where}: {len(pts)} keypoints, a body model's: hands need a hand model's "
+            "21 or a wholebody model's 133"
+        )
+    return pts
+
+
+def _read_mmpose(
+    path: str,
+    data: Any,
+    part: str,
+    person: int,
+    min_conf: float,
+    track_id: int | str | None,
+) -> Keypoints:
+    rows = []
+    most = crowded = 0
+    seen: set[str] = set()
+    for number, file, where, instances in _mmpose_frames(path, data):
+        if not isinstance(instances, list) or not all(isinstance(i, dict) for i in instances):
+            raise InputError(f"{file}: {where}expected a list of instances (objects)")
+        ids = [None if "track_id" not in i else _id(i["track_id"]) for i in instances]
+        seen.update(i for i in ids if i is not None)
+        found = _pick(file, instances, where.rstrip(": ") or "the file", ids, track_id)
+        most = max(most, len(found))
+        crowded += len(found) > 1
+        if person >= len(found):
+            continue
+        at = f"{where}instance {instances.index(found[person])}".strip()
+        rows.append((number, _instance_points(file, at, found[person], part)))
+    _check_track(path, seen, track_id, "track_id")
+    if not rows and person > 0 and most > 0:
+        raise _no_detection(path, person, most, " instances")
+    _check_px(path, rows, "")
+    return _stack(path, "mmpose", rows, min_conf, crowded)
+
+
 # ------------------------------------------------------------------------------ entry point
 
 
@@ -759,16 +1082,17 @@ def read_keypoints(
 
     Parameters
     ----------
-    path : path of a JSON file.
+    path : path of a JSON file, or of a folder of JSON files, one per frame (OpenPose's
+        ``--write_json`` output, MMPose's per-image predictions).
     format : one of :data:`FORMATS`; ``auto`` looks at the content.
     part : one of :data:`PARTS`: what to take from a COCO-WholeBody file, and which hand
         to pick by its handedness label from a MediaPipe file with several hands.
     person : which detection to take where a frame has several (0: the first; among the
         hands labelled ``part`` where a MediaPipe frame labels them).
     min_confidence : points with a lower confidence become unobserved (NaN).
-    track_id : COCO formats: take the annotation with this ``track_id`` in every image
-        instead of the ``person``-th (a tracker's output; an image without the track is
-        a frame with no detection). ``None``: by ``person``.
+    track_id : COCO formats, OpenPose (its ``person_id``) and MMPose: take the detection
+        with this id in every frame instead of the ``person``-th (a tracker's output; a
+        frame without the track has no detection). ``None``: by ``person``.
 
     Raises
     ------
@@ -784,15 +1108,25 @@ def read_keypoints(
         raise ValueError(f"person must be a non-negative integer, got {person!r}")
     if track_id is not None and person:
         raise ValueError("give person or track_id, not both")
-    data = _load_json(where)
+    data: Any = _load_folder(where) if os.path.isdir(where) else _load_json(where)
     fmt = detect_format(data) if format == "auto" else format
+    if isinstance(data, _Folder) and fmt not in ("openpose", "mmpose"):
+        raise InputError(
+            f"{where}: a folder is read as OpenPose's or MMPose's files, one per frame "
+            f"(--format openpose, mmpose or auto), not as {fmt}"
+        )
     if track_id is not None and fmt == "mediapipe":
         raise InputError(f"{where}: a MediaPipe file has no track ids; use --person instead")
 
     def read(part: str) -> Keypoints:
+        conf = float(min_confidence)
         if fmt == "mediapipe":
-            return _read_mediapipe(where, data, part, person, float(min_confidence))
-        return _read_coco(where, data, fmt, part, person, float(min_confidence), track_id)
+            return _read_mediapipe(where, data, part, person, conf)
+        if fmt == "openpose":
+            return _read_openpose(where, data, part, person, conf, track_id)
+        if fmt == "mmpose":
+            return _read_mmpose(where, data, part, person, conf, track_id)
+        return _read_coco(where, data, fmt, part, person, conf, track_id)
 
     asked = {
         "part": part,

@@ -9,7 +9,8 @@ of keypoints ``root -> ... -> end`` whose bones stay in one plane as the joints 
   PIP and DIP hinge about parallel axes, so the three bones share a plane), the thumb
   ``CMC -> MCP -> IP -> tip`` (metacarpal, proximal, distal phalanx), and the five palm
   rays ``wrist -> base`` as single bones.
-* **body** (MediaPipe pose 33 or COCO 17 points): each arm ``shoulder -> elbow -> wrist``
+* **body** (MediaPipe pose 33, COCO 17, Halpe 26, or OpenPose's BODY_25, COCO 18 and MPI
+  15 points): each arm ``shoulder -> elbow -> wrist``
   and each leg ``hip -> knee -> ankle`` (two bones are always in one plane), and the
   torso's shoulder-shoulder, hip-hip and shoulder-hip bones as single bones.
 
@@ -100,6 +101,86 @@ COCO_BODY = (
     "right_knee",
     "left_ankle",
     "right_ankle",
+)
+
+# OpenPose's body layouts (its output documentation, POSE_BODY_PART_MAPPING): BODY_25,
+# the default, and the older COCO (18 points) and MPI (15 points) models
+OPENPOSE_BODY25 = (
+    "nose",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "mid_hip",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_eye",
+    "left_eye",
+    "right_ear",
+    "left_ear",
+    "left_big_toe",
+    "left_small_toe",
+    "left_heel",
+    "right_big_toe",
+    "right_small_toe",
+    "right_heel",
+)
+OPENPOSE_COCO18 = (
+    "nose",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_eye",
+    "left_eye",
+    "right_ear",
+    "left_ear",
+)
+OPENPOSE_MPI15 = (
+    "head_top",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "chest",
+)
+# Halpe's 26 points (AlphaPose, MMPose's body8-halpe26 models): COCO's 17, then head,
+# neck, hip and the feet
+HALPE26 = COCO_BODY + (
+    "head",
+    "neck",
+    "hip",
+    "left_big_toe",
+    "right_big_toe",
+    "left_small_toe",
+    "right_small_toe",
+    "left_heel",
+    "right_heel",
 )
 
 
@@ -209,7 +290,16 @@ def _body() -> Skeleton:
     ]
     return Skeleton(
         "body",
-        MappingProxyType({"mediapipe_pose": MEDIAPIPE_POSE, "coco": COCO_BODY}),
+        MappingProxyType(
+            {
+                "mediapipe_pose": MEDIAPIPE_POSE,
+                "coco": COCO_BODY,
+                "halpe26": HALPE26,
+                "openpose_body25": OPENPOSE_BODY25,
+                "openpose_coco18": OPENPOSE_COCO18,
+                "openpose_mpi15": OPENPOSE_MPI15,
+            }
+        ),
         tuple(chains),
         "body.toml",
     )
