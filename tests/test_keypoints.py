@@ -899,7 +899,7 @@ def test_openpose_people_without_the_part_and_tracking_ids(tmp_path):
     [
         (  # OpenPose run without --hand: the hand keys are empty
             lambda pts: {0: [{"pose_keypoints_2d": flat_triples(pts[0], np.ones(25))}]},
-            "no person has right keypoints",
+            "no person has right hand keypoints",
         ),
         (  # --keypoint_scale 3: coordinates in [0, 1]
             lambda pts: {
@@ -1026,3 +1026,72 @@ def test_mmpose_instances_by_place_and_by_track_id(tmp_path):
     assert "no detection has track_id 7" in refusal(path, track_id=7)
     bad = [{"frame_id": 0, "instances": [{"keypoints": [[1.0, "2"]] * 17}]}]
     assert "'keypoints' must be a list of [x, y] pairs" in refusal(write(tmp_path, "bad.json", bad))
+
+
+def test_mmpose_files_in_another_layout_or_in_3d_are_refused(tmp_path):
+    """A demo file whose meta_info names another dataset's 17 points (Human3.6M), a
+    wholebody model whose hands are named otherwise, 3-D keypoints, and a count that no
+    read model has; MMPose's video file inside a folder says to pass the file."""
+    rng = np.random.default_rng(47)
+    pts = random_points(rng, 1, 17)
+    h36m = ["root", "right_hip", "right_knee", "right_foot", "left_hip", "left_knee"]
+    h36m += ["left_foot", "spine", "thorax", "neck_base", "head", "left_shoulder"]
+    h36m += ["left_elbow", "left_wrist", "right_shoulder", "right_elbow", "right_wrist"]
+    frames = [{"frame_id": 1, "instances": mmpose_instances(pts, np.ones((1, 17)))}]
+
+    def demo(names, dataset):
+        meta = {"dataset_name": dataset, "keypoint_id2name": dict(enumerate(names))}
+        return {"meta_info": meta, "instance_info": frames}
+
+    assert "keypoint 0 is 'root'" in refusal(write(tmp_path, "h36m.json", demo(h36m, "h36m")))
+    from artipose.skeletons import COCO_BODY
+
+    ok = read_keypoints(write(tmp_path, "coco.json", demo(COCO_BODY, "coco")))
+    np.testing.assert_allclose(ok.points[0], pts[0])
+    whole = random_points(rng, 1, 133)
+    names = list(COCO_BODY) + [f"p{k}" for k in range(17, 91)]
+    for side in ("left", "right"):
+        names += [f"{side}_hand_root"] + [
+            f"{side}_{finger}{j}"
+            for finger in ("thumb", "forefinger", "middle_finger", "ring_finger", "pinky_finger")
+            for j in range(1, 5)
+        ]
+    frames[0]["instances"] = mmpose_instances(whole, np.ones((1, 133)))
+    good = read_keypoints(
+        write(tmp_path, "w.json", demo(names, "coco_wholebody")), part="left_hand"
+    )
+    np.testing.assert_allclose(good.points[0], whole[0, 91:112])
+    swapped = names[:91] + names[112:] + names[91:112]  # the hands the other way round
+    path = write(tmp_path, "swapped.json", demo(swapped, "other"))
+    assert "where the left hand's thumb is read" in refusal(path, part="left_hand")
+    lifted = [{"frame_id": 0, "instances": [{"keypoints": [[1.0, 2.0, 3.0]] * 17}]}]
+    assert "3-D keypoints" in refusal(write(tmp_path, "3d.json", lifted))
+    mpii = [
+        {"frame_id": 0, "instances": mmpose_instances(random_points(rng, 1, 16), np.ones((1, 16)))}
+    ]
+    assert "16 keypoints; MMPose models of 17" in refusal(write(tmp_path, "mpii.json", mpii))
+    folder = tmp_path / "preds"
+    folder.mkdir()
+    (folder / "clip01.json").write_text(json.dumps(frames))
+    assert "pass this file itself" in refusal(folder)
+
+
+def test_mmpose_hand_model_records_no_side(tmp_path):
+    hands = random_points(np.random.default_rng(48), 1, 21)
+    video = [{"frame_id": 0, "instances": mmpose_instances(hands, np.ones((1, 21)))}]
+    kp = read_keypoints(write(tmp_path, "hand.json", video), part="left_hand")
+    assert kp.part == "hand" and kp.selection()["part"] == "hand"
+
+
+def test_frame_numbers_too_large_and_untracked_openpose(tmp_path):
+    frame = openpose_frame([{"pose_keypoints_2d": [1.0, 2.0, 1.0] * 25}])
+    folder = tmp_path / "json"
+    folder.mkdir()
+    for name in ("v_000000000000_keypoints.json", "v_99999999999999999999999_keypoints.json"):
+        (folder / name).write_text(json.dumps(frame))
+    assert "is too large for a frame" in refusal(folder)
+    (folder / "v_99999999999999999999999_keypoints.json").unlink()
+    assert "every person_id is -1" in refusal(folder, track_id=2)
+    doc = mediapipe_doc(random_points(np.random.default_rng(49), 1, 21), size=None)
+    doc["frames"][0]["frame"] = 10**20
+    assert "is too large for a frame" in refusal(write(tmp_path, "big.json", doc))

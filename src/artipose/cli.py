@@ -26,7 +26,8 @@ Subcommands
     Stage 1's options as for ``track``, ``--no-path-smoothing`` and ``--two-way`` too.
 ``artipose lift KEYPOINTS --skeleton hand|body --out DIR``
     Stage 2 alone on 2-D keypoints of another detector (MediaPipe, COCO, COCO-WholeBody
-    JSON): bone lengths, joint angles and depth-flip hypotheses with guaranteed bounds.
+    JSON, OpenPose's and MMPose's output; a file, or a folder of per-frame files): bone
+    lengths, joint angles and depth-flip hypotheses with guaranteed bounds.
 
 Every bad input ends with one line ``artipose: error: <message>`` on stderr and exit
 code 2, and the files of ``--out`` are left as they were (but for ``run`` when stage 1

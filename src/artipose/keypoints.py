@@ -72,7 +72,9 @@ Formats
     names). An instance holds ``keypoints`` ``[[x, y], ...]`` in px and
     ``keypoint_scores``; the model is known by the count: 133 a wholebody model (cut as
     COCO-WholeBody by ``part``), 21 a hand model (which hand it is is not written: the
-    ``person``-th instance is taken), 17 or 26 (Halpe) a body model. ``track_id`` is the
+    ``person``-th instance is taken, and ``part`` becomes ``"hand"``), 17 (COCO) or 26
+    (Halpe) a body model; other counts and 3-D keypoints are refused, and so is a layout
+    other than the one read where ``meta_info`` names the keypoints. ``track_id`` is the
     instances' ``track_id`` where a tracker wrote one.
 
 Every problem with the file is an :class:`~artipose.modelfile.InputError` whose message
@@ -159,7 +161,8 @@ class Keypoints:
     image_size : (float, float) or None
         That image size ``(width, height)`` px, when every frame had the same one.
     part, person, track_id, min_confidence
-        What :func:`read_keypoints` was asked to take from the file.
+        What :func:`read_keypoints` was asked to take from the file (``part`` is ``"hand"``
+        for an MMPose hand model's points, of a hand whose side the file does not say).
     """
 
     path: str
@@ -266,6 +269,8 @@ def _stack(
     if not rows:
         raise _NothingObserved(f"{path}: no frame with keypoints")
     rows = sorted(rows, key=lambda r: r[0])
+    if rows[-1][0] >= 2**53:  # no sequence has such a frame (nor does int64 hold 2**63)
+        raise InputError(f"{path}: frame number {rows[-1][0]} is too large for a frame")
     frames = np.array([f for f, _ in rows], dtype=np.int64)
     dup = np.flatnonzero(np.diff(frames) == 0)
     if dup.size:
@@ -808,8 +813,9 @@ def _load_folder(path: str) -> _Folder:
         number = _file_number(name)
         if number is None:
             raise InputError(
-                f"{os.path.join(path, name)}: no frame number in the file name (one file "
-                "per frame, numbered as OpenPose's NAME_000000000012_keypoints.json)"
+                f"{os.path.join(path, name)}: no frame number in the file name (a folder "
+                "holds one file per frame, numbered in their names as OpenPose and MMPose's "
+                "per-image predictions write them; MMPose's file for a video is passed itself)"
             )
         numbered.append((number, name))
     numbered.sort()
@@ -827,6 +833,11 @@ def _folder_format(folder: _Folder) -> str:
             return "openpose"
         if isinstance(data, list) and not data:
             continue  # MMPose: an image with no detection
+        if isinstance(data, list) and all(isinstance(d, dict) and "instances" in d for d in data):
+            raise InputError(
+                f"{os.path.join(folder.path, name)}: MMPose's predictions for a whole video: "
+                "pass this file itself, not its folder"
+            )
         if isinstance(data, list) and all(isinstance(d, dict) and "keypoints" in d for d in data):
             return "mmpose"
         raise InputError(
@@ -870,15 +881,16 @@ def _pick(
     return mine
 
 
-def _check_track(path: str, seen: set[str], track_id: int | str | None, key: str) -> None:
-    """After reading with ``track_id``: an error when no detection had an id, or none
-    had this one."""
+def _check_track(
+    path: str, seen: set[str], track_id: int | str | None, key: str, untracked: str = ""
+) -> None:
+    """After reading with ``track_id``: an error when no detection had an id (``untracked``
+    says why, else the key was missing), or none had this one."""
     if track_id is None:
         return
     if not seen:
-        raise InputError(
-            f"{path}: no detection has a '{key}' (a tracker's output has one); use --person instead"
-        )
+        why = untracked or f"no detection has a '{key}' (a tracker's output has one)"
+        raise InputError(f"{path}: {why}; use --person instead")
     want = _id(track_id)
     if want not in seen:
         known = sorted(seen, key=lambda t: (len(t), t))
@@ -961,12 +973,13 @@ def _read_openpose(
             continue
         k, key = found[person]
         rows.append((number, _triples(file, f"{where}person {k}".strip(), people[k][key], key)))
-    _check_track(path, seen, track_id, "person_id")
+    untracked = "every person_id is -1 (OpenPose writes ids with --tracking)"
+    _check_track(path, seen, track_id, "person_id", untracked)
     if not written:
-        side = part.split("_")[0]
+        what = part.replace("_", " ")
         need = "with --hand" if part != "body" else "with the body (not --body 0)"
         raise _NothingObserved(
-            f"{path}: no person has {side} keypoints ('{keys[0]}' is empty or missing "
+            f"{path}: no person has {what} keypoints ('{keys[0]}' is empty or missing "
             f"everywhere; OpenPose writes them when run {need})"
         )
     if not rows and person > 0 and most > 0:
@@ -1004,12 +1017,18 @@ def _mmpose_frames(path: str, data: Any) -> list[tuple[int, str, str, Any]]:
     return out
 
 
+# The keypoint counts of the MMPose models read, by what they are (a count alone tells
+# the layout; a file's meta_info names are checked against it where the file has them)
+_MMPOSE_COUNTS = {17: "COCO body", 26: "Halpe body", 133: "COCO-WholeBody", 21: "hand"}
+_FINGER_WORDS = (("thumb",), ("forefinger", "index"), ("middle",), ("ring",), ("pinky", "little"))
+
+
 def _instance_points(
     file: str, where: str, inst: dict, part: str
 ) -> list[tuple[float, float, float]]:
     """``(x, y, score)`` of the part of one MMPose instance (``keypoints`` ``[[x, y],
-    ...]``, ``keypoint_scores``), by the keypoint count: 133 a wholebody model (cut as
-    COCO-WholeBody), 21 a hand model, others a body model."""
+    ...]``, ``keypoint_scores``), by the keypoint count (:data:`_MMPOSE_COUNTS`): 133 a
+    wholebody model (cut as COCO-WholeBody), 21 a hand model, 17 or 26 a body model."""
     kps, scores = inst.get("keypoints"), inst.get("keypoint_scores")
     ok = isinstance(kps, list) and all(
         isinstance(k, list)
@@ -1019,8 +1038,18 @@ def _instance_points(
     )
     if not ok:
         raise InputError(f"{file}: {where}: 'keypoints' must be a list of [x, y] pairs")
+    if any(len(k) == 3 for k in kps):
+        raise InputError(
+            f"{file}: {where}: 'keypoints' has three numbers per point: 3-D keypoints (MMPose's "
+            "pose lifter)? lift needs the 2-D predictions, [x, y] in px"
+        )
+    if len(kps) not in _MMPOSE_COUNTS:
+        known = ", ".join(f"{n} ({what})" for n, what in _MMPOSE_COUNTS.items())
+        raise InputError(
+            f"{file}: {where}: {len(kps)} keypoints; MMPose models of {known} points are read"
+        )
     if scores is None:
-        scores = [k[2] if len(k) == 3 else 1.0 for k in kps]
+        scores = [1.0] * len(kps)
     if not isinstance(scores, list) or len(scores) != len(kps):
         raise InputError(
             f"{file}: {where}: 'keypoint_scores' must be a list of one number per keypoint"
@@ -1036,6 +1065,56 @@ def _instance_points(
     return pts
 
 
+def _meta_names(meta: Any) -> list[str] | None:
+    """The keypoint names of an MMPose demo file's ``meta_info`` (its ``keypoint_id2name``,
+    ``{"0": "nose", ...}``), in order, or None where it has none."""
+    names = meta.get("keypoint_id2name") if isinstance(meta, dict) else None
+    if not isinstance(names, dict) or not names:
+        return None
+    try:
+        order = sorted((int(k), str(v)) for k, v in names.items())
+    except (TypeError, ValueError):
+        return None
+    return [v for _, v in order]
+
+
+def _check_meta_names(path: str, meta: Any, count: int) -> None:
+    """Refuse a file whose ``meta_info`` names its keypoints in another order than the
+    one ``count`` points are read in (a 17-point model of Human3.6M or AP-10K read as
+    COCO would put its joints on the wrong chains)."""
+    names = _meta_names(meta)
+    if names is None:
+        return
+    dataset = meta.get("dataset_name")
+    what = f"the {dataset} keypoints" if isinstance(dataset, str) else "its keypoints"
+    if len(names) != count:
+        raise InputError(
+            f"{path}: meta_info names {len(names)} keypoints and the instances have {count}"
+        )
+    from .skeletons import COCO_BODY  # the order lift reads 17, 26 and 133 points in
+
+    if count in (17, 26, 133):
+        wrong = next((k for k, n in enumerate(COCO_BODY) if names[k].lower() != n), None)
+        if wrong is not None:
+            raise InputError(
+                f"{path}: meta_info names {what} ({', '.join(names[:3])}, ...): keypoint "
+                f"{wrong} is {names[wrong]!r} where {count} points are read in COCO's order "
+                f"({COCO_BODY[wrong]!r}); this model's layout is not read"
+            )
+    hands = {21: [("", slice(0, 21))], 133: [("left", slice(91, 112)), ("right", slice(112, 133))]}
+    for side, cut in hands.get(count, []):
+        hand = [n.lower() for n in names[cut]]
+        for f, words in enumerate(_FINGER_WORDS):
+            for n in hand[1 + 4 * f : 5 + 4 * f]:
+                if not any(w in n for w in words) or not n.startswith(side):
+                    where = f"the {side} hand's" if side else "the hand's"
+                    raise InputError(
+                        f"{path}: meta_info names {what}: {n!r} is where {where} {words[0]} "
+                        "is read (MediaPipe's order of the 21 hand points); this model's "
+                        "layout is not read"
+                    )
+
+
 def _read_mmpose(
     path: str,
     data: Any,
@@ -1047,6 +1126,7 @@ def _read_mmpose(
     rows = []
     most = crowded = 0
     seen: set[str] = set()
+    hand_model = False  # the points are a hand model's 21 (not cut from a wholebody's 133)
     for number, file, where, instances in _mmpose_frames(path, data):
         if not isinstance(instances, list) or not all(isinstance(i, dict) for i in instances):
             raise InputError(f"{file}: {where}expected a list of instances (objects)")
@@ -1059,11 +1139,15 @@ def _read_mmpose(
             continue
         at = f"{where}instance {instances.index(found[person])}".strip()
         rows.append((number, _instance_points(file, at, found[person], part)))
+        hand_model = len(found[person]["keypoints"]) == 21
+        if len(rows) == 1 and isinstance(data, dict):  # the demos' file: names in meta_info
+            _check_meta_names(path, data.get("meta_info"), len(found[person]["keypoints"]))
     _check_track(path, seen, track_id, "track_id")
     if not rows and person > 0 and most > 0:
         raise _no_detection(path, person, most, " instances")
     _check_px(path, rows, "")
-    return _stack(path, "mmpose", rows, min_conf, crowded)
+    kp = _stack(path, "mmpose", rows, min_conf, crowded)
+    return replace(kp, part="hand") if hand_model else kp
 
 
 # ------------------------------------------------------------------------------ entry point
@@ -1135,7 +1219,10 @@ def read_keypoints(
         "min_confidence": float(min_confidence),
     }
     try:
-        return replace(read(part), **asked)
+        kp = read(part)
+        if kp.part == "hand":
+            asked["part"] = "hand"  # a hand model's points: the file does not say which hand
+        return replace(kp, **asked)
     except _NothingObserved as err:
         if part not in ("left_hand", "right_hand"):
             raise

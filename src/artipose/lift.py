@@ -776,7 +776,13 @@ def lift(
     layout = sk.layout_for(keypoints.count)
     problem = frame_span_problem(keypoints.frames)
     if problem:
-        raise ValueError(f"{problem} (COCO image ids?)")
+        hint = {
+            "coco": " (COCO image ids?)",
+            "coco-wholebody": " (COCO image ids?)",
+            "openpose": " (numbers in the file names that are not frame numbers?)",
+            "mmpose": " (numbers in the file names that are not frame numbers?)",
+        }.get(keypoints.format, "")
+        raise ValueError(f"{problem}{hint}")
     tables = load_constraints(sk) if rules is None else {k: list(v) for k, v in rules.items()}
     missing = [c.table for c in sk.chains if c.table not in tables]
     if missing:
