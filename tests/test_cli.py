@@ -466,6 +466,7 @@ def test_empty_initial_region(tmp_path, capsys):
     ("old", "new", "text"),
     [
         ("theta1 = [0.31, 0.52]", "theta1 = [18, 30]", 'degrees? write ["18*deg", "30*deg"]'),
+        ("theta1 = [0.31, 0.52]", "theta1 = [-6.3, 0]", "rad, within [-2*pi, 2*pi]"),
         ("angle_change = 0.10", "angle_change = 5", 'degrees? write "5*deg"'),
     ],
 )

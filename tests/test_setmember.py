@@ -30,7 +30,7 @@ from artipose.geometry import (
     rotation_vector_from_quaternion,
 )
 from artipose.intervals import propagate
-from artipose.refine import SetMemberTrack, run_setmember
+from artipose.refine import SetMemberTrack, run_ekf, run_setmember
 from artipose.setmember import (
     ChainProblem,
     Region,
@@ -757,6 +757,12 @@ def test_bad_problem_and_inputs_are_named():
     hi = lo + np.r_[0.2, 0.2, 0.2, 20.0, 20.0, 20.0]
     with pytest.raises(ValueError, match=r"points must be \(T, 4, 1\) for a 3-link 2d chain"):
         run_setmember(problem, lo, hi, np.zeros((5, 2, 1)))
+    with pytest.raises(ValueError, match="points of row 1 hold inf"):
+        run_setmember(problem, lo, hi, np.r_[np.full((1, 4, 1), 1.0), np.full((2, 4, 1), np.inf)])
+    with pytest.raises(ValueError, match="frames must be >= 0, got -1"):
+        run_setmember(problem, lo, hi, np.full((3, 4, 1), np.nan), frames=[-1, 0, 1])
+    with pytest.raises(TypeError, match="run_ekf needs an ekf.EKFProblem"):
+        run_ekf(problem, lo, hi, np.full((3, 4, 1), np.nan))
     pts = np.full((3, 4, 1), np.nan)
     track = run_setmember(problem, lo, hi, pts)
     with pytest.raises(ValueError, match=r"truth must be \(T, n\) = \(3, 6\)"):

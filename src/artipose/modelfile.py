@@ -469,9 +469,11 @@ def load_model(path: str | os.PathLike[str]) -> ModelSpec:
                 f"[initial] {name}: a link length must be >= 0, got the interval [{lo:g}, {hi:g}]"
             )
         if name.startswith(("theta", "omega")) and max(abs(lo), abs(hi)) > 2 * math.pi:
+            degrees = max(abs(lo), abs(hi)) > 10  # a plain rad value past 2 pi is rare
+            hint = f' (degrees? write ["{lo:g}*deg", "{hi:g}*deg"])' if degrees else ""
             raise r.fail(
-                f"[initial] {name}: [{lo:g}, {hi:g}] reaches beyond 2 pi: angles are in rad "
-                f'(degrees? write ["{lo:g}*deg", "{hi:g}*deg"])'
+                f"[initial] {name}: [{lo:g}, {hi:g}] reaches beyond ±2 pi: angles are in rad, "
+                f"within [-2*pi, 2*pi]{hint}"
             )
         initial[name] = (lo, hi)
 

@@ -282,6 +282,8 @@ def _frame_numbers(points: NDArray[np.float64], frames: ArrayLike | None) -> NDA
     if raw.ndim != 1 or not whole:
         raise ValueError("frames must be a 1-D array of whole frame numbers")
     frames = raw.astype(np.int64)
+    if frames.size and frames.min() < 0:
+        raise ValueError(f"frames must be >= 0, got {int(frames.min())}")
     if frames.shape[0] != points.shape[0] or np.any(np.diff(frames) <= 0):
         raise ValueError("frames must be strictly increasing, one per observation row")
     problem = frame_span_problem(frames, "observation rows", per_row=100, extra=10_000)
@@ -299,6 +301,9 @@ def _check_points(points: ArrayLike, model) -> NDArray[np.float64]:
             f"points must be (T, {want[0]}, {want[1]}) for a {model.links}-link {model.space} "
             f"chain (T frames, the root and every joint, image coordinates), got {arr.shape}"
         )
+    if np.isinf(arr).any():
+        t = int(np.flatnonzero(np.isinf(arr).any(axis=(1, 2)))[0])
+        raise ValueError(f"points of row {t} hold inf: a point is finite, or NaN where unobserved")
     return arr
 
 
@@ -348,6 +353,11 @@ def run_setmember(
     named by :attr:`SetMemberTrack.rejected_frames`: the bounds hold only when the
     model's bounds hold, so a rejected frame says that one of them may not.
     """
+    if not isinstance(problem, ChainProblem):
+        raise TypeError(
+            f"run_setmember needs a setmember.ChainProblem, got {type(problem).__name__} "
+            "(run_ekf takes an ekf.EKFProblem)"
+        )
     config = config or SetMemberConfig()
     points = _check_points(points, problem.model)
     frames = _frame_numbers(points, frames)
@@ -384,6 +394,12 @@ def run_ekf(
 
     ``mean`` and ``std`` (n,) give the initial Gaussian over the state with velocities.
     """
+    if not isinstance(problem, ekf.EKFProblem):
+        raise TypeError(
+            f"run_ekf needs an ekf.EKFProblem with the initial mean and std over the state "
+            f"with velocities, got {type(problem).__name__} (run_setmember takes a "
+            "setmember.ChainProblem and the initial intervals)"
+        )
     config = config or ekf.EKFConfig()
     points = _check_points(points, problem.model)
     frames = _frame_numbers(points, frames)
