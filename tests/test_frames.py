@@ -110,6 +110,31 @@ def test_otsu_on_noisy_grey_blob() -> None:
     assert segment(img, as_mask=True).sum() == np.count_nonzero(img)
 
 
+def test_a_dark_hand_on_a_light_background_with_dark_hand(tmp_path: Path) -> None:
+    """dark_hand takes the darker Otsu class (or the darker of two levels) as the hand:
+    the inverted picture gives the mask the bright one gives, through read_frames too;
+    a dark uniform image is all hand, a light one none; sensor noise is still no hand."""
+    rng = np.random.default_rng(3)
+    blob = disk((120, 160), (60, 70), 30)
+    bright = np.clip(np.where(blob, 170.0, 50.0) + rng.normal(0.0, 25.0, blob.shape), 0, 255)
+    bright = bright.astype(np.uint8)
+    inverted = 255 - bright
+    np.testing.assert_array_equal(segment(inverted, dark_hand=True), segment(bright))
+    assert np.count_nonzero(segment(inverted) != ~segment(bright)) == 0  # the background
+    two = np.where(blob, 20, 200).astype(np.uint8)
+    np.testing.assert_array_equal(segment(two, dark_hand=True), blob)
+    assert segment(np.zeros((5, 6), np.uint8), dark_hand=True).all()
+    assert not segment(np.full((5, 6), 255, np.uint8), dark_hand=True).any()
+    noise = np.clip(200.0 + rng.normal(0.0, 4.0, (120, 160)), 0, 255).astype(np.uint8)
+    assert not segment(noise, dark_hand=True).any()
+    iio.imwrite(tmp_path / "0.png", inverted)
+    (f,) = read_frames(tmp_path, dark_hand=True)
+    np.testing.assert_array_equal(f.mask, segment(bright))
+    assert f.note is None
+    (g,) = read_frames(tmp_path)  # the light background taken as hand: named
+    assert "(--dark-hand)" in g.note
+
+
 @pytest.mark.parametrize("sigma", [2.0, 4.0, 8.0])
 def test_sensor_noise_on_a_dark_frame_is_no_hand(sigma: float) -> None:
     """A dark frame before the hand comes in: Otsu splits its noise into blobs at a few

@@ -791,7 +791,16 @@ def test_a_dim_video_says_why_no_hand_and_a_dark_hand_is_named(tmp_path, seq):
     code, stdout, err = track(str(dark), "--out", str(tmp_path / "o2"))
     assert code == 0, err
     line = next(s for s in stdout.splitlines() if s.startswith("  no frame tracked: "))
-    assert "a dark hand on a light background? the hand must be the brighter" in line
+    assert "a dark hand on a light background? (--dark-hand)" in line
+    # --dark-hand takes the darker part as hand: the same frames are tracked
+    code, stdout, err = track(str(dark), "--out", str(tmp_path / "o3"), "--dark-hand")
+    assert code == 0, err
+    assert "no frame tracked" not in stdout
+    poses = json.loads((tmp_path / "o3" / "poses.json").read_text())
+    assert poses["segmentation"] == "otsu, dark hand"
+    assert [f["status"] for f in poses["frames"]] == ["initialised", "ok", "ok"]
+    code, _, err = track(str(dark), "--out", str(tmp_path / "o4"), "--dark-hand", "--mask")
+    assert code == 2 and "give --mask or --dark-hand, not both" in err
 
 
 def test_an_interrupted_track_leaves_the_earlier_run_whole(tmp_path, sim_dir, monkeypatch):

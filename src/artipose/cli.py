@@ -11,14 +11,14 @@ Subcommands
 ``artipose simulate SCENARIO --out DIR [--seed N] [--frames T]`` / ``artipose simulate --list``
     A synthetic hand sequence with ground truth (thesis sec. 2.8): noisy silhouettes
     ``0000.png, 0001.png, ...`` and ``truth.json`` into DIR.
-``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask] [--no-polish] ...``
+``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask | --dark-hand] ...``
     Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
     beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
     ``beam_tree.png``, ``report.html`` and, when ``truth.json`` is beside INPUT,
     ``metrics.json``, ``metrics.csv`` and ``errors.png`` into DIR. ``--no-path-smoothing``:
     the path's hypotheses' own poses, not averaged over neighbouring frames; ``--two-way``:
     also track backwards from the last frame and take each frame from the better pass.
-``artipose run [INPUT] --out DIR [--beam B] [--hand H] [--mask] [--no-polish] [--constraints F]``
+``artipose run [INPUT] --out DIR [--beam B] [--hand H] [--mask | --dark-hand] [--constraints F]``
     The combined system: stage 1, then each finger's phalanx lengths and flexion angles
     bounded from what the track sees (stage 2). Stage 1's outputs in ``DIR/stage1``;
     ``refined.json``, ``keypoints.json``, ``keypoints.csv``, ``lengths.png``, ``angles.png``,
@@ -659,7 +659,13 @@ def _simulate(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------
 
 
+def _check_segmentation(args: argparse.Namespace) -> None:
+    if args.mask and args.dark_hand:
+        raise CLIError("give --mask or --dark-hand, not both (a mask's nonzero pixels are hand)")
+
+
 def _track(args: argparse.Namespace) -> int:
+    _check_segmentation(args)
     out = _check_out(args.out)
 
     from .track import run_track
@@ -671,6 +677,7 @@ def _track(args: argparse.Namespace) -> int:
         beam=args.beam,
         side=args.hand,
         as_mask=args.mask,
+        dark_hand=args.dark_hand,
         progress=not args.quiet,
         config=_track_config(args),
         two_way=args.two_way,
@@ -738,6 +745,7 @@ def _print_fit(summary: dict) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    _check_segmentation(args)
     out = _check_out(args.out)
 
     from .pipeline import run_pipeline
@@ -749,6 +757,7 @@ def _run(args: argparse.Namespace) -> int:
         beam=args.beam,
         side=args.hand,
         as_mask=args.mask,
+        dark_hand=args.dark_hand,
         constraints=args.constraints,
         progress=not args.quiet,
         track_config=_track_config(args),
@@ -949,6 +958,13 @@ def _tracking_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="the images are masks: a nonzero pixel is hand, or one above half the "
         "brightest value of a mask stored lossily (default: Otsu threshold)",
+    )
+    parser.add_argument(
+        "--dark-hand",
+        action="store_true",
+        help="the hand is darker than the background: the darker part of Otsu's split is "
+        "hand (default: the brighter, a bright hand on a dark background as the thesis "
+        "filmed it)",
     )
     parser.add_argument(
         "--frame-range",

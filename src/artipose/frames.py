@@ -13,9 +13,10 @@ INPUT is one of
   and more), or an animated ``.gif`` (read with pillow). Videos are streamed, never
   held in memory whole.
 
-Segmentation (:func:`segment`): the hand is bright on a dark background. A binary image
-(two distinct values) is taken as it is, the brighter value being the hand; any other
-image is thresholded with Otsu's method on its grey levels (a split of less than
+Segmentation (:func:`segment`): the hand is bright on a dark background, as the thesis
+filmed it (``dark_hand``: darker than the background). A binary image (two distinct
+values) is taken as it is, the brighter value being the hand; any other image is
+thresholded with Otsu's method on its grey levels (a split of less than
 :data:`MIN_CONTRAST` is noise: no hand). With ``as_mask`` the images are masks: nonzero
 is hand, or above half its brightest value for a mask stored lossily. Every image of a
 folder must have one size.
@@ -242,8 +243,9 @@ def _full_scale(dtype: np.dtype) -> float:
 # ----------------------------------------------------------------------------- public
 
 
-def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
-    """Hand mask of one image: True = hand, the hand bright on a dark background.
+def segment(image: NDArray, *, as_mask: bool = False, dark_hand: bool = False) -> NDArray[np.bool_]:
+    """Hand mask of one image: True = hand, the hand bright on a dark background (with
+    ``dark_hand`` dark on a light one: the darker level or Otsu class is the hand).
 
     ``image``: (H, W) or (H, W, 3|4) of any numeric dtype (an alpha channel is ignored).
     Returns (H, W) bool.
@@ -262,10 +264,12 @@ def segment(image: NDArray, *, as_mask: bool = False) -> NDArray[np.bool_]:
       scale (255 for uint8, 1.0 for floats, the sensor depth for wider integers): then
       the image is background only (sensor noise on a dark frame), no hand.
     """
-    return _segment(image, as_mask)[0]
+    return _segment(image, as_mask, dark_hand)[0]
 
 
-def _segment(image: NDArray, as_mask: bool) -> tuple[NDArray[np.bool_], str | None]:
+def _segment(
+    image: NDArray, as_mask: bool, dark_hand: bool = False
+) -> tuple[NDArray[np.bool_], str | None]:
     """:func:`segment`'s mask and a note on it (too little contrast), or None."""
     arr = _normalise_channels(np.asarray(image))
     if arr.dtype == np.bool_:
@@ -297,34 +301,42 @@ def _segment(image: NDArray, as_mask: bool) -> tuple[NDArray[np.bool_], str | No
     lo, hi = grey.min(), grey.max()
     if lo == hi:
         bright = float(lo) > 0.5 * _full_scale(arr.dtype)
-        return np.full(grey.shape, bright, dtype=bool), None
+        return np.full(grey.shape, bright != dark_hand, dtype=bool), None
     is_hi = grey == hi
     if np.all(is_hi | (grey == lo)):
-        return is_hi, _polarity_note(is_hi)
+        hand = ~is_hi if dark_hand else is_hi
+        return hand, _polarity_note(hand, dark_hand)
     from skimage.filters import threshold_otsu
 
-    hand = grey > threshold_otsu(grey)
-    contrast = (grey[hand].mean() - grey[~hand].mean()) / _contrast_scale(arr)
+    bright = grey > threshold_otsu(grey)
+    contrast = (grey[bright].mean() - grey[~bright].mean()) / _contrast_scale(arr)
     if contrast < MIN_CONTRAST:
         note = (
             f"the image's bright and dark levels differ by {contrast:.2g} of full scale, "
             f"under the {MIN_CONTRAST:g} a hand needs: background only (or a dim video?)"
         )
         return np.zeros(grey.shape, dtype=bool), note
-    return hand, _polarity_note(hand)
+    hand = ~bright if dark_hand else bright
+    return hand, _polarity_note(hand, dark_hand)
 
 
-def _polarity_note(hand: NDArray[np.bool_]) -> str | None:
-    """A note when the bright part (taken as hand) covers most of the image's border, as
-    a light background does (an arm covers a short stretch of it), else None."""
+def _polarity_note(hand: NDArray[np.bool_], dark_hand: bool = False) -> str | None:
+    """A note when the part taken as hand (the bright one, or the dark one with
+    ``dark_hand``) covers most of the image's border, as the background does (an arm
+    covers a short stretch of it), else None."""
     if hand.ndim != 2 or min(hand.shape) < 3:
         return None
     rim = np.concatenate([hand[0], hand[-1], hand[1:-1, 0], hand[1:-1, -1]])
     if rim.mean() <= 0.5:
         return None
+    if dark_hand:
+        return (
+            f"the dark part, taken as hand (--dark-hand), covers {rim.mean():.0%} of the "
+            "image's border: a bright hand on a dark background? (leave out --dark-hand)"
+        )
     return (
         f"the bright part, taken as hand, covers {rim.mean():.0%} of the image's border: a "
-        "dark hand on a light background? the hand must be the brighter"
+        "dark hand on a light background? (--dark-hand)"
     )
 
 
@@ -467,14 +479,16 @@ def frame_rate(path: str | os.PathLike[str]) -> float | None:
             return None
 
 
-def _frame_from_array(index: int, name: str, raw: NDArray, as_mask: bool) -> Frame:
+def _frame_from_array(
+    index: int, name: str, raw: NDArray, as_mask: bool, dark_hand: bool = False
+) -> Frame:
     try:
         arr = _normalise_channels(np.asarray(raw))
     except ValueError as err:
         return Frame(index, name, None, None, str(err))
     image = _to_uint8(arr)
     try:
-        mask, note = _segment(arr, as_mask)
+        mask, note = _segment(arr, as_mask, dark_hand)
     except Exception as err:
         return Frame(index, name, image, None, f"cannot segment: {_one_line(err)}")
     return Frame(index, name, image, mask, None, note)
@@ -508,16 +522,18 @@ def _check_sizes(folder: str, paths: list[Path]) -> None:
         )
 
 
-def _folder_frames(paths: list[Path], as_mask: bool) -> Iterator[Frame]:
+def _folder_frames(paths: list[Path], as_mask: bool, dark_hand: bool = False) -> Iterator[Frame]:
     for index, p in enumerate(paths):
         raw, reason = _read_image_file(p)
         if raw is None:  # one bad file must not end the sequence
             yield Frame(index, p.name, None, None, f"not a readable image ({reason})")
             continue
-        yield _frame_from_array(index, p.name, raw, as_mask)
+        yield _frame_from_array(index, p.name, raw, as_mask, dark_hand)
 
 
-def _video_frames(path: Path, as_mask: bool, select: range | None = None) -> Iterator[Frame]:
+def _video_frames(
+    path: Path, as_mask: bool, select: range | None = None, dark_hand: bool = False
+) -> Iterator[Frame]:
     """The video's frames (``select``: those of a range of indices only, decoded but not
     segmented before it, and re-indexed from its start)."""
     import imageio.v3 as iio
@@ -560,7 +576,7 @@ def _video_frames(path: Path, as_mask: bool, select: range | None = None) -> Ite
             if stop is not None and index >= stop:
                 break
             if index >= first:
-                yield _frame_from_array(index - first, f"frame {index}", raw, as_mask)
+                yield _frame_from_array(index - first, f"frame {index}", raw, as_mask, dark_hand)
             index += 1
     finally:
         with _QuietResourceWarnings():
@@ -613,10 +629,12 @@ def read_frames(
     as_mask: bool = False,
     progress: bool = False,
     select: range | None = None,
+    dark_hand: bool = False,
 ) -> Iterator[Frame]:
     """The frames of INPUT, one :class:`Frame` at a time, segmented with :func:`segment`.
 
-    ``as_mask``: the images are masks already (nonzero = hand). ``progress``: a tqdm
+    ``as_mask``: the images are masks already (nonzero = hand); ``dark_hand``: the hand
+    is darker than the background (ignored with ``as_mask``). ``progress``: a tqdm
     progress bar on stderr. ``select``: only the frames of this range of 0-based indices
     (step 1), indexed from 0 at its start; their names stay the input's (a video's
     ``'frame 120'``). INPUT is checked at once (:class:`InputError` from
@@ -633,11 +651,11 @@ def read_frames(
         assert isinstance(src, list)
         paths = src if select is None else src[select.start : select.stop]
         _check_sizes(os.fspath(path), paths)
-        frames = _folder_frames(paths, as_mask)
+        frames = _folder_frames(paths, as_mask, dark_hand)
         total: int | None = len(paths)
     else:
         assert isinstance(src, Path)
-        frames = _video_frames(src, as_mask, select)
+        frames = _video_frames(src, as_mask, select, dark_hand)
         total = count_frames(src, select=select) if progress else None
     if not progress:
         return frames

@@ -555,11 +555,13 @@ def run_pipeline(
     track_config: TrackConfig | None = None,
     two_way: bool = False,
     select: range | None = None,
+    dark_hand: bool = False,
 ) -> PipelineReport:
     """Stage 1 then stage 2 on INPUT (None: :func:`default_sequence`); results in DIR.
 
     ``two_way``: stage 1 forwards and backwards (:func:`artipose.track.run_track`); stage
     2 then takes each frame's observations from the pass the path takes it from.
+    ``as_mask``, ``dark_hand``: how frames become silhouettes, as for ``run_track``.
 
     ``constraints``: a hand constraints file (default: the packaged one, see
     :func:`artipose.skeletons.finger_rules`); ``track_config``: stage 1's settings (its
@@ -576,7 +578,7 @@ def run_pipeline(
 
     if input_path is None:
         input_path = default_sequence()
-        as_mask = True
+        as_mask, dark_hand = True, False  # the bundled sequence's frames are masks
     rules = _load_rules(constraints)
     final = Path(out_dir)
     managed = (*OUTPUTS, *(f"stage1/{name}" for name in TRACK_OUTPUTS))
@@ -593,6 +595,7 @@ def run_pipeline(
             config=track_config,
             two_way=two_way,
             select=select,
+            dark_hand=dark_hand,
         )
         t1 = time.perf_counter()
         track = stage1.track

@@ -627,6 +627,7 @@ def _overlays(
     truth: dict[str, Any] | None,
     progress: bool,
     select: range | None = None,
+    dark_hand: bool = False,
 ) -> Iterator[tuple[int, NDArray[np.uint8]]]:
     """(index, overlay) of every tracked frame, the input read a second time (so that no
     frame is held in memory while tracking)."""
@@ -640,7 +641,7 @@ def _overlays(
     seen = 0
     bar = _bar(n, "overlay", progress)
     try:
-        for frame in read_frames(input_path, as_mask=as_mask, select=select):
+        for frame in read_frames(input_path, as_mask=as_mask, select=select, dark_hand=dark_hand):
             k = frame.index
             if k >= n:
                 break
@@ -798,6 +799,7 @@ def run_track(
     config: TrackConfig | None = None,
     two_way: bool = False,
     select: range | None = None,
+    dark_hand: bool = False,
 ) -> TrackReport:
     """Track the hand of INPUT and write the results into ``out_dir`` (module notes).
 
@@ -808,7 +810,8 @@ def run_track(
     (:func:`artipose.twoway.two_way_track`; two to three times the time, the silhouettes kept
     packed in memory).
     ``as_mask``: the images are masks already (nonzero = hand), otherwise Otsu
-    segmentation (:func:`artipose.frames.segment`). ``progress``: tqdm bars on stderr.
+    segmentation (:func:`artipose.frames.segment`), the brighter class the hand unless
+    ``dark_hand``. ``progress``: tqdm bars on stderr.
     ``select``: track only the input's frames of this range of 0-based indices (step 1;
     the truth's frames too), numbered from 0 in the outputs, which name the input's
     index (``first_frame`` in ``poses.json``).
@@ -823,7 +826,10 @@ def run_track(
     from .output import staged_dir, write_json
 
     cfg = replace(config or TrackConfig(), beam=beam, side=side)
-    frames_iter = read_frames(input_path, as_mask=as_mask, select=select)  # checks INPUT
+    if as_mask and dark_hand:
+        raise ValueError("as_mask and dark_hand exclude each other: a mask's nonzero pixel is hand")
+    # checks INPUT
+    frames_iter = read_frames(input_path, as_mask=as_mask, select=select, dark_hand=dark_hand)
     tpath = truth_path(input_path)
     truth = select_truth(load_truth(tpath), select) if tpath is not None else None
     total = count_frames(input_path, select=select) if progress or select else None
@@ -882,6 +888,8 @@ def run_track(
         pj = poses_json(
             track, info, cfg, input_path=input_path, first_frame=first, disagreement=fit
         )
+        # how the frames became silhouettes (artipose.frames.segment)
+        pj["segmentation"] = "mask" if as_mask else "otsu, dark hand" if dark_hand else "otsu"
         write_json(out / "poses.json", pj)
         written.append("poses.json")
         if np.isfinite(fit).any():
@@ -923,7 +931,10 @@ def run_track(
         report_frames: dict[int, bytes] = {}  # small PNGs, not the frames themselves
 
         def video_frames() -> Iterator[NDArray[np.uint8]]:
-            for k, img in _overlays(input_path, as_mask, track, size, truth, progress, select):
+            overlays = _overlays(
+                input_path, as_mask, track, size, truth, progress, select, dark_hand
+            )
+            for k, img in overlays:
                 if k % every == 0:
                     strip.append(img)
                     labels.append(f"{k}: {track.frames[k].status}")
@@ -963,7 +974,7 @@ def run_track(
         "truth": None if tpath is None else os.fspath(tpath),
         "first_frame": first,
         "truth_note": truth_note,
-        "untracked": untracked_reason(track, as_mask),
+        "untracked": untracked_reason(track, as_mask, dark_hand),
         "unreadable": [f"{i.name} ({i.error})" for i in info if i.error][:3],
         "restarts": [  # the open palm fitted again, after the first time, by input name
             f"{info[fr.index].name if fr.index < len(info) else fr.index} ({fr.note})"
@@ -1013,7 +1024,7 @@ def truth_size_mismatch(
     )
 
 
-def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
+def untracked_reason(track: Track, as_mask: bool = False, dark_hand: bool = False) -> str | None:
     """Why no frame of ``track`` has a hypothesis, in a few words: the commonest status and
     note of its frames (``'12 of 12 frames: no hand, the silhouette fills the frame ...'``),
     with a word on ``--mask`` where the masks fill the frame (a nonzero pixel is hand,
@@ -1027,8 +1038,13 @@ def untracked_reason(track: Track, as_mask: bool = False) -> str | None:
         text += f" (frame {first.index}: {'; '.join(first.remarks)})"
     if as_mask and note.startswith(FILLS_FRAME):
         text += "; --mask takes a nonzero pixel as hand: are these images masks?"
+    elif note.startswith(FILLS_FRAME) and dark_hand:
+        text += "; --dark-hand takes the darker part as hand (a bright hand on a dark background?)"
     elif note.startswith(FILLS_FRAME):
-        text += "; the hand must be brighter than the background (a dark hand on a light one?)"
+        text += (
+            "; the hand must be brighter than the background (a dark hand on a light one? "
+            "--dark-hand)"
+        )
     for side, other in (("right", "left"), ("left", "right")):
         if f"the thumb is on the wrong side for a {side} hand" in note:
             text += f"; a {other} hand? (--hand {other})"
