@@ -383,3 +383,17 @@ def test_cli_simulate(tmp_path, capsys):
     assert main(["simulate", "random", "--out", str(tmp_path / "file")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(s.startswith("artipose: error:") for s in err)
+
+
+def test_a_shorter_sequence_cuts_its_events():
+    """--frames T shorter than the scenario: an event past the end is None, a span ends
+    at the last frame; the default length keeps every event."""
+    full = make_hand_sequence("finger-bend", 2)
+    first, last = full.events["closed_frames"]
+    cut = make_hand_sequence("finger-bend", 2, frames=last - 2)
+    assert cut.events["closed_frames"] == [first, last - 3]
+    assert cut.events["open_again_frame"] is None
+    short = make_hand_sequence("finger-bend", 2, frames=first)
+    assert short.events["closed_frames"] is None
+    occ = make_hand_sequence("sudden-occlusion", 1)
+    assert all(v is not None for v in occ.events.values())

@@ -164,7 +164,7 @@ def test_default_sequence_is_bundled():
 
 
 def test_run_library_call_matches_the_command(sequence, result, tmp_path):
-    out, _ = result
+    out, stdout = result
     rep = run_pipeline(sequence, tmp_path, as_mask=True, progress=False)
     m = json.loads((out / "metrics.json").read_text())
     assert rep.metrics["lengths"]["contained_fraction"] == m["lengths"]["contained_fraction"]
@@ -188,6 +188,21 @@ def test_run_library_call_matches_the_command(sequence, result, tmp_path):
     for ft in ref.fingers:  # only an observed finger-frame can be rejected
         seen = np.array([o is not None for o in ft.observations])
         assert not (ft.rejected & ~seen).any()
+    # the finger itself seen: a protrusion's end matched or an axis line beyond the
+    # base's two; the rest of the observed finger-frames saw its base only
+    itself = sum(
+        o is not None and (o.joint > 0 or len(o.lines) > 2)
+        for ft in ref.fingers
+        for o in ft.observations
+    )
+    assert s["seen_finger_frames"] == itself <= s["observed_finger_frames"]
+    assert f"the finger itself seen in {itself} of them" in stdout
+    # the regions line: per finger the share of frames holding the whole true state
+    held = ", ".join(f"{f} {v:.0%}" for f, v in m["state_containment"].items() if v is not None)
+    assert (
+        f"  regions  hold the finger's whole true state (base, plane, angles, lengths) in {held}"
+        in stdout
+    )
 
 
 def test_missing_input_is_one_line_error(tmp_path):
@@ -361,6 +376,7 @@ def test_summarise_over_runs():
                 "initial_mean_width_px": 10.0,
             },
             "stage2_seconds_per_frame": 0.1,
+            "state_containment": {"index": contained.count(True) / 3, "thumb": None},
             **errors,
         }
 
@@ -372,6 +388,7 @@ def test_summarise_over_runs():
     s = summarise(rows)
     assert s["runs"] == 3 and s["length_containment"] == pytest.approx(7 / 9)
     assert s["width_ratio"] == pytest.approx(0.5)
+    assert s["state_containment"] == pytest.approx(7 / 9)  # the fingers with regions
     a, b = s["scenarios"]["a"], s["scenarios"]["b"]
     assert a["rough_angle_error_deg"] == 7.0 and a["refined_angle_error_deg"] == 6.75
     assert a["refined_lower"] and not b["refined_lower"]

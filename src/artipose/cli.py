@@ -13,8 +13,8 @@ Subcommands
     ``0000.png, 0001.png, ...`` and ``truth.json`` into DIR.
 ``artipose track INPUT --out DIR [--beam B] [--hand right|left] [--mask | --dark-hand] ...``
     Stage 1 on a folder of silhouettes, an image or a video: rough hand poses with the
-    beam search of thesis ch. 2. Writes ``poses.json``, ``overlay.mp4``, ``overlay.png``,
-    ``beam_tree.png``, ``report.html`` and, when ``truth.json`` is beside INPUT,
+    beam search of thesis ch. 2. Writes ``poses.json``, ``fit.png``, ``overlay.mp4``,
+    ``overlay.png``, ``beam_tree.png``, ``report.html`` and, when ``truth.json`` is beside INPUT,
     ``metrics.json``, ``metrics.csv`` and ``errors.png`` into DIR. ``--no-path-smoothing``:
     the path's hypotheses' own poses, not averaged over neighbouring frames; ``--two-way``:
     also track backwards from the last frame and take each frame from the better pass.
@@ -736,7 +736,7 @@ def _print_fit(summary: dict) -> None:
     shown = ", ".join(map(str, poor[:8])) + (", ..." if len(poor) > 8 else "")
     tail = (
         f"; above {FIT_WARNING}, where most frames that miss the hand lie: {len(poor)} "
-        f"frame(s) ({shown}), worth a look in the overlay"
+        f"frame(s) ({shown}), worth a look in overlay.mp4 or report.html"
     )
     print(
         f"  fit      the model and the silhouette disagree by {median:.3g} of its area "
@@ -784,7 +784,8 @@ def _run(args: argparse.Namespace) -> int:
             f"{s['initial_length_width_px']:.3g} px), flexion bounds "
             f"{s['angle_width_deg']:.3g}° (the constraints allow {s['joint_range_deg']:.3g}°); "
             f"{s['rejected_finger_frames']} of {s['observed_finger_frames']} observed "
-            "finger-frames rejected as outliers (rule 3)"
+            f"finger-frames rejected as outliers (rule 3); the finger itself seen in "
+            f"{s['seen_finger_frames']} of them, its base only in the others"
         )
     m = report.metrics
     if m is not None:
@@ -801,6 +802,13 @@ def _run(args: argparse.Namespace) -> int:
             f"15 phalanges; mean width {ln['mean_width_px']:.3g} px of "
             f"{ln['initial_mean_width_px']:.3g} px initially"
         )
+        state = {f: v for f, v in m["state_containment"].items() if v is not None}
+        if state:
+            held = ", ".join(f"{f} {v:.0%}" for f, v in state.items())
+            print(
+                f"  regions  hold the finger's whole true state (base, plane, angles, lengths) "
+                f"in {held} of its frames"
+            )
     print(f"wrote {', '.join(report.written)} to {out}")
     return EXIT_OK
 
@@ -1103,8 +1111,8 @@ def _parser() -> argparse.ArgumentParser:
         help="rough hand poses from a silhouette sequence (stage 1)",
         description="Track a hand through a folder of silhouette images (or one image, or a "
         "video) with the beam search of thesis ch. 2; the first frame must show the open "
-        "palm. Writes poses.json, overlay.mp4, overlay.png, beam_tree.png, report.html and, when "
-        "truth.json is beside INPUT, metrics.json, metrics.csv and errors.png into DIR.",
+        "palm. Writes poses.json, fit.png, overlay.mp4, overlay.png, beam_tree.png, report.html "
+        "and, when truth.json is beside INPUT, metrics.json, metrics.csv and errors.png into DIR.",
     )
     track.add_argument("input", metavar="INPUT", help="folder of images, an image or a video")
     _tracking_options(track)

@@ -533,7 +533,7 @@ def run_sizes(seed: int, out: Path | None) -> dict:
         )
         objects[name] = summary
         if out is not None:
-            _plot_ellipsoid(track, truth, out, f"sizes_{name}", f"{name}: r = {r}")
+            _plot_ellipsoid(track, truth, out, f"sizes_{name}", f"{name}: r = {list(r)} px")
     b1, b2 = objects["object1"]["final_bounds"]["r1"], objects["object2"]["final_bounds"]["r1"]
     return {
         "frames": len(theta),

@@ -310,7 +310,22 @@ def _scenario(
         "random": _random,
     }[name]
     poses, free, events = build(rng, start, t_count, palm_length)
-    return _finish(poses, palm_length, free), events
+    return _finish(poses, palm_length, free), _events_within(events, t_count)
+
+
+def _events_within(events: dict[str, Any], frames: int) -> dict[str, Any]:
+    """The scenario's events as a sequence of ``frames`` frames has them: its motion is
+    timed in frames, so a shorter sequence cuts it (an event frame at or past the end is
+    None, a span ``[a, b]`` ends at the last frame or is None) and a longer one holds the
+    last pose."""
+    out: dict[str, Any] = {}
+    for key, value in events.items():
+        if key.endswith("_frame") and isinstance(value, int):
+            value = value if value < frames else None
+        elif key.endswith("_frames") and isinstance(value, list) and len(value) == 2:
+            value = [value[0], min(value[1], frames - 1)] if value[0] < frames else None
+        out[key] = value
+    return out
 
 
 def _wrist_rotation(rng, start, frames, palm_length):

@@ -48,6 +48,7 @@ from .hand import (
 )
 from .handrefine import (
     ANGLE_INDEX,
+    FingerObservation,
     HandRefineConfig,
     HandRefinement,
     contains_truth,
@@ -310,6 +311,13 @@ def _keypoints_json(ref: HandRefinement, refined) -> tuple[dict, str]:
     return doc, buf.getvalue()
 
 
+def finger_seen(o: FingerObservation | None) -> bool:
+    """Whether an observation shows the finger itself: its protrusion's end matched to a
+    joint or its axis (a line beyond the base joint's two), not only its base from the
+    palm."""
+    return o is not None and (o.joint > 0 or len(o.lines) > 2)
+
+
 def _plot(
     path: Path,
     ref: HandRefinement,
@@ -320,7 +328,8 @@ def _plot(
     """``lengths.png`` or ``angles.png``: per phalanx the bounds over time (the band),
     with the colours of ``report.html``: the refined angles (the fit) in black, the
     truth green and dashed; the initial length bounds dotted; the frames where the
-    finger gave no observation shaded, those rejected as outliers (rule 3) ticked red."""
+    silhouette showed nothing of the finger (:func:`finger_seen`: its base only, or no
+    observation) shaded, those rejected as outliers (rule 3) ticked red."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -335,7 +344,7 @@ def _plot(
     shown = {"bounds"}
     for f, ft in enumerate(ref.fingers):
         lo, hi = ft.bounds()
-        unseen = np.array([o is None for o in ft.observations], bool)
+        unseen = np.array([not finger_seen(o) for o in ft.observations], bool)
         rejected = np.zeros(T, bool) if ft.rejected is None else np.asarray(ft.rejected, bool)
         for j in range(3):
             ax = axes[f, j]
@@ -365,12 +374,12 @@ def _plot(
                 color="tab:blue",
                 lw=0,
             )
-            if which == "lengths":
+            if which == "lengths":  # drawn over the band, which often reaches them
                 for bound in ref.initial_lengths[f, j]:
-                    ax.axhline(bound, color="0.45", lw=0.8, ls=":")
+                    ax.axhline(bound, color="0.2", lw=0.9, ls=":", zorder=3)
                 shown.add("initial")
                 if true_lengths is not None:
-                    ax.axhline(true_lengths[f, j], color="#2e9e44", lw=1.2, ls="--")
+                    ax.axhline(true_lengths[f, j], color="#2e9e44", lw=1.4, ls="--", zorder=4)
                 ax.set_title(f"{FINGERS[f]} {PHALANX_NAMES[f][j]} (px)", fontsize=9)
             else:
                 a = 5 + 4 * f + ANGLE_INDEX[j]
@@ -382,16 +391,19 @@ def _plot(
                     n = min(T, len(true_poses))
                     ax.plot(t[:n], np.degrees(true_poses[:n, a]), color="#2e9e44", lw=1.2, ls="--")
                 ax.set_title(f"{FLEXION_NAMES[f][j]} (deg)", fontsize=9)
+    from matplotlib.ticker import MaxNLocator
+
     for ax in axes[-1]:
         ax.set_xlabel("frame")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     if truth is not None:
         shown.add("truth")
     legend = {
         "bounds": Patch(color="tab:blue", alpha=0.3, label="bounds (all regions)"),
-        "initial": Line2D([], [], color="0.45", lw=0.8, ls=":", label="initial bounds"),
+        "initial": Line2D([], [], color="0.2", lw=0.9, ls=":", label="initial bounds"),
         "estimate": Line2D([], [], color="#1d232b", lw=1.0, label="refined (the fit)"),
-        "truth": Line2D([], [], color="#2e9e44", lw=1.2, ls="--", label="truth"),
-        "unseen": Patch(color="0.5", alpha=0.15, label="no observation of the finger"),
+        "truth": Line2D([], [], color="#2e9e44", lw=1.4, ls="--", label="truth"),
+        "unseen": Patch(color="0.5", alpha=0.15, label="finger not seen (its base only)"),
         "rejected": Line2D(
             [],
             [],
@@ -651,6 +663,10 @@ def run_pipeline(
         "observed_finger_frames": int(
             sum(o is not None for ft in ref.fingers for o in ft.observations)
         ),
+        # of those, the finger-frames where the silhouette showed the finger itself
+        "seen_finger_frames": int(
+            sum(finger_seen(o) for ft in ref.fingers for o in ft.observations)
+        ),
         "rejected_finger_frames": int(
             sum(int(ft.rejected.sum()) for ft in ref.fingers if ft.rejected is not None)
         ),
@@ -850,13 +866,15 @@ def evaluate_known_joints(
 
 def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The combined system's criteria over runs: containment of the true lengths over every
-    phalanx of every run, the mean final width against the initial, and per scenario
+    phalanx of every run, the mean final width against the initial, the share of frames
+    whose regions hold a finger's whole true state (``state_containment``), and per scenario
     the rough and refined joint-angle, flexion and keypoint errors and whether the refined
     joint-angle error is below the rough one (means over seeds)."""
     inside = [
         v for m in rows for fingers in m["lengths"]["contained"].values() for v in fingers.values()
     ]
     width = float(np.mean([m["lengths"]["mean_width_px"] for m in rows]))
+    state = [v for m in rows for v in m.get("state_containment", {}).values() if v is not None]
     init = float(np.mean([m["lengths"]["initial_mean_width_px"] for m in rows]))
     per = {}
     for name in sorted({m["scenario"] for m in rows}):
@@ -883,6 +901,9 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "mean_width_px": width,
         "initial_mean_width_px": init,
         "width_ratio": width / init if init else None,
+        # the mean over runs and fingers of the share of frames whose regions hold the
+        # finger's whole true state
+        "state_containment": float(np.mean(state)) if state else None,
         "scenarios": per,
         "stage2_seconds_per_frame": float(
             np.mean([m.get("stage2_seconds_per_frame", np.nan) for m in rows])
@@ -986,6 +1007,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{summary['length_containment']:.1%} of phalanges; mean width "
         f"{summary['mean_width_px']:.2f} px of {summary['initial_mean_width_px']:.2f} px "
         f"initially (ratio {summary['width_ratio']:.2f})"
+        + (
+            ""
+            if summary["state_containment"] is None
+            else f"; the regions hold a finger's whole true state in "
+            f"{summary['state_containment']:.1%} of its frames"
+        )
     )
     for name, s in summary["scenarios"].items():
         print(

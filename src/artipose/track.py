@@ -674,6 +674,8 @@ def _plot_errors(
 ) -> None:
     """Per-frame mean keypoint error (palm lengths) of both paths, the lost line, and
     the frames without an estimate marked at the bottom."""
+    from matplotlib.ticker import MaxNLocator
+
     from .output import atomic_path, figure
 
     n = len(statuses)
@@ -689,6 +691,7 @@ def _plot_errors(
     if missing:
         ax.plot(missing, np.zeros(len(missing)), "kx", ms=4, label="no estimate")
     ax.set_xlabel("frame")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("mean keypoint error / palm length")
     top = max([r["rel"] for key in rows for r in rows[key] if r["rel"] is not None], default=0.0)
     ax.set_ylim(0.0, max(1.2 * LOST_THRESHOLD, 1.05 * top))
@@ -705,6 +708,8 @@ def _plot_errors(
 def _plot_fit(path: Path, fit: NDArray[np.float64], title: str) -> None:
     """Per-frame disagreement share of the smoothed path (:func:`path_disagreement`),
     the :data:`FIT_WARNING` line, frames above it marked."""
+    from matplotlib.ticker import MaxNLocator
+
     from .output import atomic_path, figure
 
     n = len(fit)
@@ -721,6 +726,7 @@ def _plot_fit(path: Path, fit: NDArray[np.float64], title: str) -> None:
     if none:
         ax.plot(none, np.zeros(len(none)), "kx", ms=4, label="no fit (no pose or silhouette)")
     ax.set_xlabel("frame")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("disagreement / silhouette area")
     top = float(np.nanmax(fit)) if np.isfinite(fit).any() else 0.0
     ax.set_ylim(0.0, max(1.5 * FIT_WARNING, 1.05 * top))
@@ -728,7 +734,7 @@ def _plot_fit(path: Path, fit: NDArray[np.float64], title: str) -> None:
     ax.grid(alpha=0.25, lw=0.5)
     ax.legend(fontsize=7, loc="upper left", frameon=False)
     ax.set_title(
-        (f"{title}: " if title else "") + "how far the model's outline and the silhouette "
+        (f"{title}\n" if title else "") + "how far the model's outline and the silhouette "
         "disagree (no truth needed)",
         fontsize=9,
     )

@@ -497,7 +497,16 @@ def plot_beam_tree(
     ax = axes[0, 0]
     handles = [
         Line2D([], [], color="tab:red", lw=2.0, marker="o", ms=3, label="best path (smoothed)"),
-        Line2D([], [], color="none", marker="o", mec="k", mfc="none", ms=5, label="best in frame"),
+        Line2D(
+            [],
+            [],
+            color="none",
+            marker="o",
+            mec="k",
+            mfc="none",
+            ms=5,
+            label="frame's best (ring: its posterior)",
+        ),  # fmt: skip
         Line2D([], [], color="0.6", lw=0.5, label="parent"),
     ]
     if reinit:

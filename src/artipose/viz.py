@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 from numpy.typing import ArrayLike, NDArray
 
 from .output import atomic_path, figure
@@ -152,6 +153,7 @@ def plot_ranges(
         lowest[c] = max(lowest.get(c, r), r)
     for c, r in lowest.items():
         axes[r, c].set_xlabel("frame")
+        axes[r, c].xaxis.set_major_locator(MaxNLocator(integer=True))
     for j in range(k, rows * cols):
         axes[place(j)].set_visible(False)
     handles: dict[str, Any] = {}
@@ -204,6 +206,7 @@ def plot_gaussian_track(
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("frame")
+    axes[-1, 0].xaxis.set_major_locator(MaxNLocator(integer=True))
     _tight_with_title(fig, title)
     _save(fig, path)
 
@@ -220,6 +223,7 @@ def plot_counts(
     fig, ax = figure(figsize=(7, 2.2))
     ax.step(frames, counts, where="mid")
     ax.set_xlabel("frame")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(label)
     ax.set_ylim(0, max(2, int(np.max(counts))) + 0.5)
     ax.grid(alpha=0.3)
