@@ -403,6 +403,9 @@ def run_static(seed: int, out: Path | None) -> dict:
         "ellipsoid_r3_frame5": [float(slo[4, j]), float(shi[4, j])],
         "ellipsoid_r3_frame100": [float(slo[99, j]), float(shi[99, j])],
         "ellipsoid_containment": float(np.mean(strack.contains(truth_u))),
+        "keys": "frame5 and frame100 are the 5th and the 100th frame (0-based 4 and 99), as "
+        "in the thesis' figures; ekf_r3_*: [mean, std] of r3, ellipsoid_r3_*: [lower, upper] "
+        "of r3, px",
     }
     if out is not None:
         _plot_ekf(track, truth_g, out, "static_ekf", "EKF, object at rest (fig. 4.15)")
