@@ -451,6 +451,19 @@ _JS = r"""
   if (fmax <= fmin) { fmin -= 0.5; fmax += 0.5; }
   function sx(f) { return ML + (f - fmin) / (fmax - fmin) * (W - ML - MR); }
 
+  function ticks(a, b, count) {  // round values (1, 2 or 5 times a power of ten) in [a, b]
+    var span = b - a;
+    if (!(span > 0) || !isFinite(span)) { return []; }
+    var step = Math.pow(10, Math.floor(Math.log(span / count) / Math.LN10));
+    var ratio = span / count / step;
+    step *= ratio >= 7.5 ? 10 : ratio >= 3.5 ? 5 : ratio >= 1.5 ? 2 : 1;
+    var out = [];
+    for (var v = Math.ceil(a / step) * step; v <= b + 1e-9 * step; v += step) {
+      out.push(Math.abs(v) < 1e-12 * step ? 0 : v);
+    }
+    return out;
+  }
+
   function runs(n, ok) {  // maximal [start, end] index runs where ok(i)
     var out = [], start = -1;
     for (var i = 0; i <= n; i++) {
@@ -481,10 +494,19 @@ _JS = r"""
     el("rect", {x: ML, y: MT, width: W - ML - MR, height: H - MT - MB, fill: "#fbfcfd",
       stroke: "#d5dbe1"}, svg);
     text(4, 12, s.name + (s.unit ? " (" + s.unit + ")" : ""), "start", "name", svg);
-    text(ML - 4, MT + 8, fmt(hi - pad), "end", null, svg);
-    text(ML - 4, H - MB, fmt(lo + pad), "end", null, svg);
-    text(ML, H - 6, fmt(Math.round(fmin)), "start", null, svg);
-    text(W - MR, H - 6, fmt(Math.round(fmax)), "end", null, svg);
+    ticks(lo, hi, 3).forEach(function (v) {  // value grid, labelled at the left
+      var y = sy(v);
+      el("line", {x1: ML, x2: W - MR, y1: y, y2: y, stroke: "#e3e8ed", "stroke-width": 0.6},
+        svg);
+      text(ML - 4, y + 3, fmt(v), "end", null, svg);
+    });
+    ticks(fmin, fmax, 6).forEach(function (f) {  // whole frames only
+      if (Math.abs(f - Math.round(f)) > 1e-9) { return; }
+      var x = sx(f);
+      el("line", {x1: x, x2: x, y1: MT, y2: H - MB, stroke: "#e3e8ed", "stroke-width": 0.6},
+        svg);
+      text(x, H - 6, fmt(f), "middle", null, svg);
+    });
     var n = s.frames.length;
     var half = Math.max(0.5, 0.35 * (W - ML - MR) / Math.max(1, fmax - fmin));
     for (var r = 0; r < s.regions; r++) {
