@@ -934,7 +934,9 @@ def test_folder_of_files_that_are_not_per_frame_outputs(tmp_path):
     with pytest.raises(InputError, match="neither OpenPose's frame"):
         read_keypoints(other)
     (twice / "b_1_keypoints.json").unlink()
-    assert "a folder is read as OpenPose's or MMPose's" in refusal(twice, format="coco")
+    assert "a folder is read as OpenPose's, MMPose's or MediaPipe's" in refusal(
+        twice, format="coco"
+    )
 
 
 # ------------------------------------------------------------------------------ MMPose
@@ -1095,3 +1097,30 @@ def test_frame_numbers_too_large_and_untracked_openpose(tmp_path):
     doc = mediapipe_doc(random_points(np.random.default_rng(49), 1, 21), size=None)
     doc["frames"][0]["frame"] = 10**20
     assert "is too large for a frame" in refusal(write(tmp_path, "big.json", doc))
+
+
+def test_mediapipe_one_file_per_frame_in_a_folder(tmp_path):
+    """MediaPipe's landmarks saved one image at a time: the files' numbers are the frames
+    (a missing file or an empty object is a frame without detection), each file's
+    normalised coordinates scaled by its own image size."""
+    rng = np.random.default_rng(50)
+    pts = random_points(rng, 4, 21)
+    folder = tmp_path / "landmarks"
+    folder.mkdir()
+    numbers = [2, 3, 5, 6]
+    for t, n in enumerate(numbers):
+        frame = mediapipe_doc(pts[t : t + 1], size=(640, 480))
+        one = frame["frames"][0]
+        del one["frame"]  # numbered by the file's name
+        one.update(image_width=640, image_height=480)
+        (folder / f"img_{n:04d}.json").write_text(json.dumps(one if t != 2 else {}))
+    kp = read_keypoints(folder)
+    assert kp.format == "mediapipe" and kp.normalised
+    np.testing.assert_array_equal(kp.frames, [2, 3, 6])
+    np.testing.assert_allclose(kp.points, pts[[0, 1, 3]], atol=1e-9)
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for n in (0, 1):  # a bare landmark list per file, in px
+        marks = [{"x": float(u), "y": float(v)} for u, v in pts[n]]
+        (bare / f"{n}.json").write_text(json.dumps(marks))
+    np.testing.assert_allclose(read_keypoints(bare).points, pts[:2])

@@ -1159,7 +1159,8 @@ def _parser() -> argparse.ArgumentParser:
     lift.add_argument(
         "keypoints",
         metavar="KEYPOINTS",
-        help="the keypoint JSON file, or a folder of JSON files, one per frame (OpenPose, MMPose)",
+        help="the keypoint JSON file, or a folder of JSON files, one per frame (OpenPose, "
+        "MMPose, MediaPipe)",
     )
     lift.add_argument(
         "--skeleton",

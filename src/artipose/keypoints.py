@@ -33,7 +33,8 @@ Formats
     keys of MediaPipe's JavaScript solutions are read too (``multiHandLandmarks``,
     ``multiHandedness``, ``poseLandmarks``, ``leftHandLandmarks``, ...). A frame without
     a landmark key has no detection; values that are mostly negative (world landmarks,
-    metres around the hand) are refused.
+    metres around the hand) are refused. A folder of files, one frame each (numbered by
+    the last number in the name), is read as frames keyed by those numbers.
 ``coco``
     The COCO keypoint format: ``{"images": [...], "annotations": [...]}`` with
     ``annotations[i].keypoints = [x1, y1, v1, x2, ...]`` in px and ``image_id``. Frames are
@@ -827,12 +828,17 @@ def _load_folder(path: str) -> _Folder:
 
 
 def _folder_format(folder: _Folder) -> str:
-    """``openpose`` or ``mmpose``, from the first file that is not an empty list."""
+    """``openpose``, ``mmpose`` or ``mediapipe``, from the first file that is not empty."""
+    mediapipe_keys = (*_LANDMARK_KEYS, *(k for v in _HOLISTIC_HANDS.values() for k in v))
     for _, name, data in folder.files:
         if isinstance(data, dict) and "people" in data:
             return "openpose"
-        if isinstance(data, list) and not data:
-            continue  # MMPose: an image with no detection
+        if not data:
+            continue  # an image with no detection: MMPose's [], or {}
+        if isinstance(data, dict) and any(k in data for k in (*mediapipe_keys, *_WORLD_KEYS)):
+            return "mediapipe"  # one MediaPipe frame per file
+        if isinstance(data, list) and _is_landmark_list(data):
+            return "mediapipe"
         if isinstance(data, list) and all(isinstance(d, dict) and "instances" in d for d in data):
             raise InputError(
                 f"{os.path.join(folder.path, name)}: MMPose's predictions for a whole video: "
@@ -842,8 +848,9 @@ def _folder_format(folder: _Folder) -> str:
             return "mmpose"
         raise InputError(
             f"{os.path.join(folder.path, name)}: neither OpenPose's frame (an object with "
-            "'people') nor MMPose's predictions for one image (a list of instances with "
-            "'keypoints'): a folder is read as one of those per frame"
+            "'people'), MMPose's predictions for one image (a list of instances with "
+            "'keypoints') nor a MediaPipe frame (its landmarks): a folder is read as one of "
+            "those per frame"
         )
     return "mmpose"
 
@@ -1194,10 +1201,12 @@ def read_keypoints(
         raise ValueError("give person or track_id, not both")
     data: Any = _load_folder(where) if os.path.isdir(where) else _load_json(where)
     fmt = detect_format(data) if format == "auto" else format
-    if isinstance(data, _Folder) and fmt not in ("openpose", "mmpose"):
+    if isinstance(data, _Folder) and fmt == "mediapipe":  # one frame per file
+        data = {str(n): frame for n, _, frame in data.files}
+    elif isinstance(data, _Folder) and fmt not in ("openpose", "mmpose"):
         raise InputError(
-            f"{where}: a folder is read as OpenPose's or MMPose's files, one per frame "
-            f"(--format openpose, mmpose or auto), not as {fmt}"
+            f"{where}: a folder is read as OpenPose's, MMPose's or MediaPipe's files, one "
+            f"per frame (--format openpose, mmpose, mediapipe or auto), not as {fmt}"
         )
     if track_id is not None and fmt == "mediapipe":
         raise InputError(f"{where}: a MediaPipe file has no track ids; use --person instead")
