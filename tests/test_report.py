@@ -495,7 +495,7 @@ def state(driver) -> dict:
           caption: document.getElementById('caption').textContent,
           src: img.getAttribute('src'),
           width: img.naturalWidth,
-          rows: document.querySelectorAll('#hypotheses-table tbody tr').length,
+          rows: document.querySelectorAll('#hypotheses-table tbody tr:not(.head)').length,
           markers: Array.prototype.map.call(document.querySelectorAll('line.marker'),
             function (m) { return parseFloat(m.getAttribute('x1')); }),
           charts: document.querySelectorAll('.chart svg').length,

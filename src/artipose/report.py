@@ -378,6 +378,7 @@ main { display: grid; grid-template-columns: minmax(300px, 560px) minmax(0, 1fr)
 .scroll { overflow-x: auto; max-width: 100%; }
 #hypotheses-table { font-size: 12px; font-variant-numeric: tabular-nums; }
 #hypotheses-table td { text-align: right; white-space: nowrap; }
+#hypotheses-table tr.head th { padding-top: 8px; border-top: 1px solid var(--line); }
 .charts { display: grid; grid-template-columns: repeat(auto-fill, minmax(260px, 1fr));
   gap: 8px; }
 .chart { background: #fff; border: 1px solid var(--line); cursor: crosshair; }
@@ -589,23 +590,36 @@ _JS = r"""
   function fillTable(rows) {
     if (!table) { return; }
     table.textContent = "";
-    var cols = [];
+    // consecutive rows that share most of their columns form a group with its own header
+    // (stage 1's hypotheses, then stage 2's rows per finger), each over its columns' union
+    var groups = [];
     rows.forEach(function (row) {
-      Object.keys(row).forEach(function (k) { if (cols.indexOf(k) < 0) { cols.push(k); } });
+      var keys = Object.keys(row), g = groups[groups.length - 1];
+      var shared = g ? keys.filter(function (k) { return g.cols.indexOf(k) >= 0; }).length : 0;
+      if (!g || 2 * shared < keys.length) {
+        g = {cols: [], rows: []};
+        groups.push(g);
+      }
+      keys.forEach(function (k) { if (g.cols.indexOf(k) < 0) { g.cols.push(k); } });
+      g.rows.push(row);
     });
-    var thead = table.createTHead().insertRow();
-    cols.forEach(function (c) {
-      var th = document.createElement("th");
-      th.textContent = c;
-      thead.appendChild(th);
-    });
-    var body = table.createTBody();
-    rows.forEach(function (row) {
-      var tr = body.insertRow();
-      cols.forEach(function (c) { tr.insertCell().textContent = fmt(row[c]); });
+    groups.forEach(function (g, gi) {
+      var body = gi === 0 ? null : table.createTBody();
+      var head = gi === 0 ? table.createTHead().insertRow() : body.insertRow();
+      if (gi > 0) { head.className = "head"; }
+      g.cols.forEach(function (c) {
+        var th = document.createElement("th");
+        th.textContent = c;
+        head.appendChild(th);
+      });
+      body = body || table.createTBody();
+      g.rows.forEach(function (row) {
+        var tr = body.insertRow();
+        g.cols.forEach(function (c) { tr.insertCell().textContent = fmt(row[c]); });
+      });
     });
     if (!rows.length) {
-      body.insertRow().insertCell().textContent = "no hypotheses in this frame";
+      table.createTBody().insertRow().insertCell().textContent = "no hypotheses in this frame";
     }
   }
 
