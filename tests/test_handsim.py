@@ -397,3 +397,11 @@ def test_a_shorter_sequence_cuts_its_events():
     assert short.events["closed_frames"] is None
     occ = make_hand_sequence("sudden-occlusion", 1)
     assert all(v is not None for v in occ.events.values())
+
+
+def test_what_a_cut_sequence_never_reaches_is_none():
+    rot = make_hand_sequence("wrist-rotation", 0, frames=8).events
+    assert rot["psi_peak_frame"] is None and rot["psi_peak_deg"] is None
+    assert rot["psi_back_deg"] is None and rot["rotation_sign"] in (-1, 1)
+    occ = make_hand_sequence("sudden-occlusion", 0, frames=5).events
+    assert occ["occlusion_frame"] is None and occ["occluded_fingers"] is None

@@ -1124,3 +1124,29 @@ def test_mediapipe_one_file_per_frame_in_a_folder(tmp_path):
         marks = [{"x": float(u), "y": float(v)} for u, v in pts[n]]
         (bare / f"{n}.json").write_text(json.dumps(marks))
     np.testing.assert_allclose(read_keypoints(bare).points, pts[:2])
+
+
+def test_folders_with_nothing_detected_or_several_hands_per_file(tmp_path):
+    """OpenPose files with no people say so; MediaPipe files that are all empty objects
+    have no landmarks; a MediaPipe file holding several hands' landmark lists is read
+    as the same data in one file is."""
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    for n in range(2):
+        (empty / f"v_{n:012d}_keypoints.json").write_text(json.dumps(openpose_frame([])))
+    assert "no frame has a person" in refusal(empty)
+    blank = tmp_path / "blank"
+    blank.mkdir()
+    for n in range(2):
+        (blank / f"{n}.json").write_text("{}")
+    assert "no landmarks" in refusal(blank)
+    rng = np.random.default_rng(51)
+    hands = random_points(rng, 2, 21)
+    two = tmp_path / "two"
+    two.mkdir()
+    lists = [[{"x": float(u), "y": float(v)} for u, v in h] for h in hands]
+    (two / "0.json").write_text(json.dumps(lists))
+    (two / "1.json").write_text(json.dumps(lists[::-1]))
+    kp = read_keypoints(two, person=1)
+    np.testing.assert_allclose(kp.points, hands[[1, 0]])
+    assert kp.crowded == 2

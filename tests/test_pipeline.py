@@ -433,3 +433,10 @@ def test_run_names_an_unreadable_frame_and_a_restart(sequence, tmp_path):
         *["no hand"] * 3,
         "initialised",
     ]
+
+
+def test_run_dark_hand_needs_an_input(tmp_path):
+    """The bundled sequence's frames are masks: --dark-hand without INPUT is refused."""
+    code, _, err = run("--out", str(tmp_path / "d"), "--dark-hand")
+    assert code == 2 and "--dark-hand needs INPUT" in err
+    assert not (tmp_path / "d").exists()

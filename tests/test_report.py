@@ -600,3 +600,33 @@ def test_frames_without_image_and_chart_clicks_in_chromium(browser, tmp_path):
     )
     assert state(browser)["number"] == "15"
     assert browser.execute_script("return window.__errors") == []
+
+
+def test_charts_with_a_flat_or_tiny_span_and_grouped_rows_in_chromium(browser, tmp_path):
+    """A series whose values differ by less than the floats' spacing (the value grid
+    finds no step) and an all-zero one draw with the others; hypotheses rows with other
+    columns get their own header row, which is not counted as a hypothesis."""
+    t = np.arange(6)
+    rep = Report(
+        "flat",
+        [ReportFrame(int(k), overlay(int(k))) for k in t],
+        ranges=[
+            RangeSeries("tiny", t, np.full(6, 160.0), np.full(6, 160.00000000000003), unit="px"),
+            RangeSeries("zero", t, np.zeros(6), np.zeros(6), unit="px"),
+            RangeSeries("plain", t, t * 1.0, t + 2.0, unit="px"),
+        ],
+        hypotheses=[
+            [{"#": 0, "posterior": 0.7, "x_p": 0.1}, {"#": 1, "posterior": 0.3, "x_p": 0.2}]
+            + [{"#": "stage 2: index", "regions": 1, "observation": "base only"}]
+            for _ in t
+        ],
+    )
+    path = write_report(tmp_path / "r.html", rep)
+    load(browser, path)
+    assert browser.execute_script("return window.__errors") == []
+    assert state(browser)["charts"] == 3 and state(browser)["rows"] == 3
+    heads = browser.execute_script(
+        "return Array.prototype.map.call(document.querySelectorAll("
+        "'#hypotheses-table tr.head th'), function (th) { return th.textContent; })"
+    )
+    assert heads == ["#", "regions", "observation"]

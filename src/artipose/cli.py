@@ -746,6 +746,8 @@ def _print_fit(summary: dict) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     _check_segmentation(args)
+    if args.dark_hand and args.input is None:
+        raise CLIError("--dark-hand needs INPUT: the bundled sequence's frames are masks")
     out = _check_out(args.out)
 
     from .pipeline import run_pipeline

@@ -313,11 +313,18 @@ def _scenario(
     return _finish(poses, palm_length, free), _events_within(events, t_count)
 
 
+# What an event frame's parameters describe: None with it when it lies past the end
+_EVENT_DETAILS = {
+    "psi_peak_frame": ("psi_peak_deg", "psi_back_deg"),
+    "occlusion_frame": ("occluded_fingers", "occluded_finger_names"),
+}
+
+
 def _events_within(events: dict[str, Any], frames: int) -> dict[str, Any]:
     """The scenario's events as a sequence of ``frames`` frames has them: its motion is
     timed in frames, so a shorter sequence cuts it (an event frame at or past the end is
-    None, a span ``[a, b]`` ends at the last frame or is None) and a longer one holds the
-    last pose."""
+    None, and so are the parameters of what would have happened there; a span ``[a, b]``
+    ends at the last frame or is None)."""
     out: dict[str, Any] = {}
     for key, value in events.items():
         if key.endswith("_frame") and isinstance(value, int):
@@ -325,6 +332,9 @@ def _events_within(events: dict[str, Any], frames: int) -> dict[str, Any]:
         elif key.endswith("_frames") and isinstance(value, list) and len(value) == 2:
             value = [value[0], min(value[1], frames - 1)] if value[0] < frames else None
         out[key] = value
+    for key, details in _EVENT_DETAILS.items():
+        if key in out and out[key] is None:
+            out.update(dict.fromkeys((d for d in details if d in out), None))
     return out
 
 

@@ -837,8 +837,10 @@ def _folder_format(folder: _Folder) -> str:
             continue  # an image with no detection: MMPose's [], or {}
         if isinstance(data, dict) and any(k in data for k in (*mediapipe_keys, *_WORLD_KEYS)):
             return "mediapipe"  # one MediaPipe frame per file
-        if isinstance(data, list) and _is_landmark_list(data):
-            return "mediapipe"
+        if isinstance(data, list) and (
+            _is_landmark_list(data) or all(_is_landmark_list(d) for d in data)
+        ):
+            return "mediapipe"  # one detection's landmarks, or several detections
         if isinstance(data, list) and all(isinstance(d, dict) and "instances" in d for d in data):
             raise InputError(
                 f"{os.path.join(folder.path, name)}: MMPose's predictions for a whole video: "
@@ -852,7 +854,8 @@ def _folder_format(folder: _Folder) -> str:
             "'keypoints') nor a MediaPipe frame (its landmarks): a folder is read as one of "
             "those per frame"
         )
-    return "mmpose"
+    # every file empty: no detection anywhere, said by the reader of what they look like
+    return "mediapipe" if any(isinstance(d, dict) for _, _, d in folder.files) else "mmpose"
 
 
 def _check_px(path: str, rows: list[tuple[int, list]], hint: str) -> None:
@@ -865,7 +868,7 @@ def _check_px(path: str, rows: list[tuple[int, list]], hint: str) -> None:
     unit = float(np.mean(np.abs(raw) <= 1.5))
     if unit >= 0.9:
         raise InputError(
-            f"{path}: the coordinates look normalised ({unit:.0%} within [-1, 1]){hint}; "
+            f"{path}: the coordinates look normalised ({unit:.0%} within [-1.5, 1.5]){hint}; "
             "lift needs px"
         )
 
@@ -955,6 +958,7 @@ def _read_openpose(
     rows = []
     most = crowded = 0
     written = False  # some person has the part's key with values
+    anyone = False  # some frame has a person
     seen: set[str] = set()
     for number, file, where, frame in _openpose_frames(path, data):
         people = frame.get("people") if isinstance(frame, dict) else None
@@ -962,6 +966,7 @@ def _read_openpose(
             hint = " (a folder holds one OpenPose file per frame)" if file != path else ""
             raise InputError(f"{file}: {where}expected OpenPose's 'people' list{hint}")
         found, ids = [], []
+        anyone |= bool(people)
         for k, p in enumerate(people):
             if not isinstance(p, dict):
                 raise InputError(f"{file}: {where}person {k} is not an object")
@@ -982,6 +987,8 @@ def _read_openpose(
         rows.append((number, _triples(file, f"{where}person {k}".strip(), people[k][key], key)))
     untracked = "every person_id is -1 (OpenPose writes ids with --tracking)"
     _check_track(path, seen, track_id, "person_id", untracked)
+    if not anyone:
+        raise _NothingObserved(f"{path}: no frame has a person ('people' is empty in every one)")
     if not written:
         what = part.replace("_", " ")
         need = "with --hand" if part != "body" else "with the body (not --body 0)"

@@ -779,8 +779,12 @@ def lift(
         hint = {
             "coco": " (COCO image ids?)",
             "coco-wholebody": " (COCO image ids?)",
-            "openpose": " (numbers in the file names that are not frame numbers?)",
-            "mmpose": " (numbers in the file names that are not frame numbers?)",
+            "openpose": " (numbers in the file names, or the frames' own, that are not frame "
+            "numbers?)",
+            "mmpose": " (frame_id values, or numbers in the file names, that are not frame "
+            "numbers?)",
+            "mediapipe": " (the frames' numbers, or numbers in the file names, that are not "
+            "frame numbers?)",
         }.get(keypoints.format, "")
         raise ValueError(f"{problem}{hint}")
     tables = load_constraints(sk) if rules is None else {k: list(v) for k, v in rules.items()}

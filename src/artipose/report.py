@@ -454,14 +454,15 @@ _JS = r"""
 
   function ticks(a, b, count) {  // round values (1, 2 or 5 times a power of ten) in [a, b]
     var span = b - a;
-    if (!(span > 0) || !isFinite(span)) { return []; }
+    if (!(span > 1e-9 * Math.max(Math.abs(a), Math.abs(b))) || !isFinite(span)) { return []; }
     var step = Math.pow(10, Math.floor(Math.log(span / count) / Math.LN10));
     var ratio = span / count / step;
     step *= ratio >= 7.5 ? 10 : ratio >= 3.5 ? 5 : ratio >= 1.5 ? 2 : 1;
+    var first = Math.ceil(a / step), last = Math.floor(b / step + 1e-9);
+    // a span under the floats' spacing at its values gives no usable step
+    if (!isFinite(first) || !isFinite(last) || last - first > 4 * count) { return []; }
     var out = [];
-    for (var v = Math.ceil(a / step) * step; v <= b + 1e-9 * step; v += step) {
-      out.push(Math.abs(v) < 1e-12 * step ? 0 : v);
-    }
+    for (var i = first; i <= last; i++) { out.push(i === 0 ? 0 : i * step); }
     return out;
   }
 
