@@ -1111,7 +1111,7 @@ def test_mediapipe_one_file_per_frame_in_a_folder(tmp_path):
     for t, n in enumerate(numbers):
         frame = mediapipe_doc(pts[t : t + 1], size=(640, 480))
         one = frame["frames"][0]
-        del one["frame"]  # numbered by the file's name
+        one["frame"] = 0  # a frame key of its own: the file's name numbers it
         one.update(image_width=640, image_height=480)
         (folder / f"img_{n:04d}.json").write_text(json.dumps(one if t != 2 else {}))
     kp = read_keypoints(folder)

@@ -1208,8 +1208,13 @@ def read_keypoints(
         raise ValueError("give person or track_id, not both")
     data: Any = _load_folder(where) if os.path.isdir(where) else _load_json(where)
     fmt = detect_format(data) if format == "auto" else format
-    if isinstance(data, _Folder) and fmt == "mediapipe":  # one frame per file
-        data = {str(n): frame for n, _, frame in data.files}
+    if isinstance(data, _Folder) and fmt == "mediapipe":  # one frame per file, by its name
+        data = {
+            str(n): {k: v for k, v in fr.items() if k not in _FRAME_KEYS}
+            if isinstance(fr, dict)
+            else fr
+            for n, _, fr in data.files
+        }
     elif isinstance(data, _Folder) and fmt not in ("openpose", "mmpose"):
         raise InputError(
             f"{where}: a folder is read as OpenPose's, MMPose's or MediaPipe's files, one "
