@@ -127,6 +127,11 @@ def test_a_dark_hand_on_a_light_background_with_dark_hand(tmp_path: Path) -> Non
     assert not segment(np.full((5, 6), 255, np.uint8), dark_hand=True).any()
     noise = np.clip(200.0 + rng.normal(0.0, 4.0, (120, 160)), 0, 255).astype(np.uint8)
     assert not segment(noise, dark_hand=True).any()
+    holes = inverted / 255.0  # a float image with pixels of no value: background either way
+    holes[:5, :5] = np.nan
+    filled = segment(holes, dark_hand=True)
+    assert not filled[:5, :5].any()  # not taken as the (dark) hand
+    assert np.count_nonzero(filled != segment(bright)) < 0.002 * blob.size
     iio.imwrite(tmp_path / "0.png", inverted)
     (f,) = read_frames(tmp_path, dark_hand=True)
     np.testing.assert_array_equal(f.mask, segment(bright))

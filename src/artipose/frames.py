@@ -295,7 +295,11 @@ def _segment(
     else:
         grey = arr
     if np.issubdtype(grey.dtype, np.floating) and not np.all(np.isfinite(grey)):
-        grey = np.nan_to_num(grey, nan=0.0, posinf=0.0, neginf=0.0)
+        # a pixel without a value is background: the darkest level, or with dark_hand the
+        # brightest finite one
+        finite = grey[np.isfinite(grey)]
+        fill = float(finite.max()) if dark_hand and finite.size else 0.0
+        grey = np.nan_to_num(grey, nan=fill, posinf=fill, neginf=fill)
     if grey.size == 0:
         return np.zeros(grey.shape, dtype=bool), None
     lo, hi = grey.min(), grey.max()
