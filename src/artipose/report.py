@@ -1080,7 +1080,9 @@ def report_from_track(
         "beam": poses.get("beam"),
         "hand": poses.get("side"),
         "palm length (px)": shape.get("palm_length"),
-        "seconds per frame": float(np.mean([float(f.get("seconds", 0.0)) for f in track_frames])),
+        "seconds per frame (tracking only)": float(
+            np.mean([float(f.get("seconds", 0.0)) for f in track_frames])
+        ),
         "candidates per frame": float(np.mean([f.get("candidates", 0) for f in track_frames])),
         "hypotheses per frame": float(np.mean([len(f["hypotheses"]) for f in track_frames])),
     }
