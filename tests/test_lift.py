@@ -516,6 +516,17 @@ def body_sequence(frames: int, seed: int):
     return kp, limbs
 
 
+def assert_chain_holds_truth(c: dict, X: np.ndarray) -> None:
+    """A chain of lift.json holds its true bone lengths (from frame 0 of its joints' true
+    3-D points ``X`` (T, joints, 3)) and every frame's true depth pattern."""
+    true_len = np.linalg.norm(np.diff(X[0], axis=0), axis=-1)
+    for bone, r in zip(c["bones"], true_len, strict=True):
+        assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (c["name"], bone, r)
+    truth = patterns_of(X)
+    for t, fr in enumerate(c["frames"]):
+        assert truth[t] in fr["hypotheses"], (c["name"], t)
+
+
 def test_lift_body_from_coco_json(tmp_path, capsys):
     T, bound = 12, 1.0
     rng = np.random.default_rng(5)
@@ -544,12 +555,8 @@ def test_lift_body_from_coco_json(tmp_path, capsys):
     for c in result["chains"]:
         chain = next(ch for ch in sk.chains if ch.name == c["name"])
         idx = list(sk.indices("coco", chain))
-        true_len = np.linalg.norm(np.diff(kp3[0, idx], axis=0), axis=-1)
-        for bone, r in zip(c["bones"], true_len, strict=True):
-            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (c["name"], bone, r)
-        truth = patterns_of(kp3[:, idx])
+        assert_chain_holds_truth(c, kp3[:, idx])
         for t, fr in enumerate(c["frames"]):
-            assert truth[t] in fr["hypotheses"]
             assert fr["observed"] == (t != 4)
         if c["name"] in limbs:
             for t, fr in enumerate(c["frames"]):
@@ -863,13 +870,8 @@ def test_lift_body_from_openpose_folder_and_hand_from_mmpose(tmp_path, capsys):
     assert result["format"] == "openpose" and result["layout"] == "openpose_body25"
     for c in result["chains"]:
         chain = next(ch for ch in sk.chains if ch.name == c["name"])
-        idx = [coco[j] for j in chain.joints]
-        true_len = np.linalg.norm(np.diff(kp3[0, idx], axis=0), axis=-1)
-        for bone, r in zip(c["bones"], true_len, strict=True):
-            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (c["name"], bone, r)
-        truth = patterns_of(kp3[:, idx])
+        assert_chain_holds_truth(c, kp3[:, [coco[j] for j in chain.joints]])
         for t, fr in enumerate(c["frames"]):
-            assert truth[t] in fr["hypotheses"]
             assert fr["observed"] == (t != 3)
 
     shape, poses, hand3 = hand_sequence(T, 9)
@@ -902,9 +904,4 @@ def test_lift_body_from_openpose_folder_and_hand_from_mmpose(tmp_path, capsys):
     hand_sk = SKELETONS["hand"]
     for c in result["chains"]:
         chain = next(ch for ch in hand_sk.chains if ch.name == c["name"])
-        idx = list(hand_sk.indices("hand21", chain))
-        true_len = np.linalg.norm(np.diff(hand3[0, idx], axis=0), axis=-1)
-        for bone, r in zip(c["bones"], true_len, strict=True):
-            assert bone["lower"] - 1e-6 <= r <= bone["upper"] + 1e-6, (c["name"], bone, r)
-        truth = patterns_of(hand3[:, idx])
-        assert all(truth[t] in fr["hypotheses"] for t, fr in enumerate(c["frames"]))
+        assert_chain_holds_truth(c, hand3[:, list(hand_sk.indices("hand21", chain))])

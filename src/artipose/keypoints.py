@@ -88,7 +88,7 @@ import json
 import math
 import os
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -749,6 +749,12 @@ def _id(value: Any) -> str:
     return str(value).strip()
 
 
+def _listed(ids: set[str]) -> str:
+    """Track ids for a message: in numeric order where they are numbers, the first ten."""
+    known = sorted(ids, key=lambda t: (len(t), t))
+    return ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
+
+
 def _one_track(
     path: str, by_image: dict[Any, list[dict]], track_id: int | str
 ) -> dict[Any, list[dict]]:
@@ -762,9 +768,9 @@ def _one_track(
         )
     want = _id(track_id)
     if want not in tracks:
-        known = sorted(tracks, key=lambda t: (len(t), t))
-        shown = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
-        raise InputError(f"{path}: no annotation has track_id {want} (the file has {shown})")
+        raise InputError(
+            f"{path}: no annotation has track_id {want} (the file has {_listed(tracks)})"
+        )
     picked: dict[Any, list[dict]] = {}
     for image_id, found in by_image.items():
         mine = [a for a in found if "track_id" in a and _id(a["track_id"]) == want]
@@ -873,22 +879,31 @@ def _check_px(path: str, rows: list[tuple[int, list]], hint: str) -> None:
         )
 
 
-def _pick(
-    path: str,
-    found: list[Any],
-    where: str,
-    ids: list[str | None],
-    track_id: int | str | None,
-) -> list[Any]:
-    """The detections of a frame that ``person`` indexes: all of them, or those whose id
-    (``ids``, None for none) is ``track_id``; two with that id are an error."""
-    if track_id is None:
-        return found
-    want = _id(track_id)
-    mine = [d for d, i in zip(found, ids, strict=True) if i == want]
-    if len(mine) > 1:
-        raise InputError(f"{path}: {where}: {len(mine)} detections have the id {want}")
-    return mine
+@dataclass
+class _Tally:
+    """Picks the ``person``-th detection of each frame (among those with ``track_id``
+    where one is asked for) and keeps what the frames held: the most detections of one
+    frame, the frames with several, and the ids seen."""
+
+    person: int
+    track_id: int | str | None
+    most: int = 0
+    crowded: int = 0
+    seen: set[str] = field(default_factory=set)
+
+    def take(self, path: str, where: str, found: list[Any], ids: list[str | None]) -> Any:
+        """The detection of a frame's ``found`` (their ids ``ids``, None for none) that
+        ``person`` indexes, or None; two with ``track_id`` are an error."""
+        self.seen.update(i for i in ids if i is not None)
+        if self.track_id is not None:
+            want = _id(self.track_id)
+            found = [d for d, i in zip(found, ids, strict=True) if i == want]
+            if len(found) > 1:
+                at = where.rstrip(": ") or "the file"
+                raise InputError(f"{path}: {at}: {len(found)} detections have the id {want}")
+        self.most = max(self.most, len(found))
+        self.crowded += len(found) > 1
+        return found[self.person] if self.person < len(found) else None
 
 
 def _check_track(
@@ -903,9 +918,7 @@ def _check_track(
         raise InputError(f"{path}: {why}; use --person instead")
     want = _id(track_id)
     if want not in seen:
-        known = sorted(seen, key=lambda t: (len(t), t))
-        shown = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
-        raise InputError(f"{path}: no detection has {key} {want} (the file has {shown})")
+        raise InputError(f"{path}: no detection has {key} {want} (the file has {_listed(seen)})")
 
 
 # ------------------------------------------------------------------------------ OpenPose
@@ -956,10 +969,9 @@ def _read_openpose(
 ) -> Keypoints:
     keys = _OPENPOSE_KEYS[part]
     rows = []
-    most = crowded = 0
+    tally = _Tally(person, track_id)
     written = False  # some person has the part's key with values
     anyone = False  # some frame has a person
-    seen: set[str] = set()
     for number, file, where, frame in _openpose_frames(path, data):
         people = frame.get("people") if isinstance(frame, dict) else None
         if not isinstance(people, list):
@@ -977,16 +989,13 @@ def _read_openpose(
             written = True
             found.append((k, key))
             ids.append(_person_id(p))
-        seen.update(i for i in ids if i is not None)
-        found = _pick(file, found, where.rstrip(": ") or "the file", ids, track_id)
-        most = max(most, len(found))
-        crowded += len(found) > 1
-        if person >= len(found):
+        taken = tally.take(file, where, found, ids)
+        if taken is None:
             continue
-        k, key = found[person]
+        k, key = taken
         rows.append((number, _triples(file, f"{where}person {k}".strip(), people[k][key], key)))
     untracked = "every person_id is -1 (OpenPose writes ids with --tracking)"
-    _check_track(path, seen, track_id, "person_id", untracked)
+    _check_track(path, tally.seen, track_id, "person_id", untracked)
     if not anyone:
         raise _NothingObserved(f"{path}: no frame has a person ('people' is empty in every one)")
     if not written:
@@ -996,10 +1005,10 @@ def _read_openpose(
             f"{path}: no person has {what} keypoints ('{keys[0]}' is empty or missing "
             f"everywhere; OpenPose writes them when run {need})"
         )
-    if not rows and person > 0 and most > 0:
-        raise _no_detection(path, person, most, " people")
+    if not rows and person > 0 and tally.most > 0:
+        raise _no_detection(path, person, tally.most, " people")
     _check_px(path, rows, " (OpenPose's --keypoint_scale 3 or 4: keep its default 0, px)")
-    return _stack(path, "openpose", rows, min_conf, crowded)
+    return _stack(path, "openpose", rows, min_conf, tally.crowded)
 
 
 # ------------------------------------------------------------------------------ MMPose
@@ -1138,29 +1147,25 @@ def _read_mmpose(
     track_id: int | str | None,
 ) -> Keypoints:
     rows = []
-    most = crowded = 0
-    seen: set[str] = set()
+    tally = _Tally(person, track_id)
     hand_model = False  # the points are a hand model's 21 (not cut from a wholebody's 133)
     for number, file, where, instances in _mmpose_frames(path, data):
         if not isinstance(instances, list) or not all(isinstance(i, dict) for i in instances):
             raise InputError(f"{file}: {where}expected a list of instances (objects)")
         ids = [None if "track_id" not in i else _id(i["track_id"]) for i in instances]
-        seen.update(i for i in ids if i is not None)
-        found = _pick(file, instances, where.rstrip(": ") or "the file", ids, track_id)
-        most = max(most, len(found))
-        crowded += len(found) > 1
-        if person >= len(found):
+        inst = tally.take(file, where, instances, ids)
+        if inst is None:
             continue
-        at = f"{where}instance {instances.index(found[person])}".strip()
-        rows.append((number, _instance_points(file, at, found[person], part)))
-        hand_model = len(found[person]["keypoints"]) == 21
+        at = f"{where}instance {instances.index(inst)}".strip()
+        rows.append((number, _instance_points(file, at, inst, part)))
+        hand_model = len(inst["keypoints"]) == 21
         if len(rows) == 1 and isinstance(data, dict):  # the demos' file: names in meta_info
-            _check_meta_names(path, data.get("meta_info"), len(found[person]["keypoints"]))
-    _check_track(path, seen, track_id, "track_id")
-    if not rows and person > 0 and most > 0:
-        raise _no_detection(path, person, most, " instances")
+            _check_meta_names(path, data.get("meta_info"), len(inst["keypoints"]))
+    _check_track(path, tally.seen, track_id, "track_id")
+    if not rows and person > 0 and tally.most > 0:
+        raise _no_detection(path, person, tally.most, " instances")
     _check_px(path, rows, "")
-    kp = _stack(path, "mmpose", rows, min_conf, crowded)
+    kp = _stack(path, "mmpose", rows, min_conf, tally.crowded)
     return replace(kp, part="hand") if hand_model else kp
 
 

@@ -132,43 +132,26 @@ OPENPOSE_BODY25 = (
     "right_small_toe",
     "right_heel",
 )
+# points 1-13 of OpenPose's COCO and MPI models: the neck, the arms and the legs
+_OPENPOSE_NECK_TO_ANKLES = (
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+)
 OPENPOSE_COCO18 = (
-    "nose",
-    "neck",
-    "right_shoulder",
-    "right_elbow",
-    "right_wrist",
-    "left_shoulder",
-    "left_elbow",
-    "left_wrist",
-    "right_hip",
-    "right_knee",
-    "right_ankle",
-    "left_hip",
-    "left_knee",
-    "left_ankle",
-    "right_eye",
-    "left_eye",
-    "right_ear",
-    "left_ear",
+    ("nose",) + _OPENPOSE_NECK_TO_ANKLES + ("right_eye", "left_eye", "right_ear", "left_ear")
 )
-OPENPOSE_MPI15 = (
-    "head_top",
-    "neck",
-    "right_shoulder",
-    "right_elbow",
-    "right_wrist",
-    "left_shoulder",
-    "left_elbow",
-    "left_wrist",
-    "right_hip",
-    "right_knee",
-    "right_ankle",
-    "left_hip",
-    "left_knee",
-    "left_ankle",
-    "chest",
-)
+OPENPOSE_MPI15 = ("head_top",) + _OPENPOSE_NECK_TO_ANKLES + ("chest",)
 # Halpe's 26 points (AlphaPose, MMPose's body8-halpe26 models): COCO's 17, then head,
 # neck, hip and the feet
 HALPE26 = COCO_BODY + (

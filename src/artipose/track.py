@@ -477,10 +477,13 @@ def poses_json(
     input_path: str | os.PathLike[str] | None = None,
     first_frame: int = 0,
     disagreement: Sequence[float] | None = None,
+    segmentation: str = "otsu",
 ) -> dict[str, Any]:
     """The ``poses.json`` content of a track.
 
     ``first_frame``: the input's index of the track's frame 0 (``--frame-range``).
+    ``segmentation``: how the frames became silhouettes (``"otsu"``, ``"otsu, dark
+    hand"`` or ``"mask"``; :func:`artipose.frames.segment`).
 
     ``frames_info[k]`` names frame k (None or shorter: ``'frame k'``). Units: ``pose`` is
     the raw (25,) vector (px, radians; layout of :mod:`artipose.hand`); ``palm`` gives the
@@ -587,6 +590,7 @@ def poses_json(
         # the path taken per frame from the forward or the backward pass (artipose.twoway);
         # "frames" and their "best" are the forward pass'
         "two_way": track.reverse is not None,
+        "segmentation": segmentation,
         "units": {
             "pose": "wrist px, angles radians",
             "palm": "wrist px, phi psi chi degrees",
@@ -892,10 +896,14 @@ def run_track(
         first = 0 if select is None else select.start
         fit = path_disagreement(track)
         pj = poses_json(
-            track, info, cfg, input_path=input_path, first_frame=first, disagreement=fit
+            track,
+            info,
+            cfg,
+            input_path=input_path,
+            first_frame=first,
+            disagreement=fit,
+            segmentation="mask" if as_mask else "otsu, dark hand" if dark_hand else "otsu",
         )
-        # how the frames became silhouettes (artipose.frames.segment)
-        pj["segmentation"] = "mask" if as_mask else "otsu, dark hand" if dark_hand else "otsu"
         write_json(out / "poses.json", pj)
         written.append("poses.json")
         if np.isfinite(fit).any():
